@@ -1,0 +1,217 @@
+r"""Formulations of the foot problem: the paper's bilateral system, the QP, the LCP.
+
+Unknowns are ``f = [R_1..R_5, T_1..T_5]`` (non-dimensional forces).
+
+**Bilateral system (eq. 21).**  The paper's 11 x 11 system ``N x = s`` with
+``x = [R, T, M]`` (eq. 19): five aponeurosis rows (eq. 17), four coplanarity
+differences (eq. 18), moment (eq. 2) and force (eq. 1) balance.  It ignores the
+signs of ``R`` and ``T``.
+
+**Contact QP (minimum complementary energy).**  In work-conjugate form the
+rays' flexibility ``G = [[C, D], [-A, -B]]`` is symmetric positive semidefinite
+(NOTES 1); with ``[V; U] = P f`` (eq. 5),
+
+.. math::
+
+    \min_f \tfrac12 f^T H f + g^T f, \quad H = P^T G P + \mathrm{diag}(0, 1/k),
+    \quad g = [-\Delta;\, -v\theta/k]
+
+subject to ``sum R = 1 - R_0`` and ``R >= 0, T >= 0``.  Its gradient is
+``H f + g = [w - Delta; T/k - u - v theta / k]``: the head heights relative to
+the tilted floor (eq. 3) and the band's compliance minus its stretch (eq. 4).
+The KKT conditions read
+
+* ``w_j - Delta_j = lambda + gap_j`` with ``gap_j >= 0 ⟂ R_j >= 0``: every loaded
+  head sits on one plane of height ``lambda`` (the equality's multiplier, sign
+  flipped); a head off the plane is above it and carries nothing;
+* ``T_j = k_j u_j + v_j theta_j + k_j slack_j`` with ``slack_j >= 0 ⟂ T_j >= 0``:
+  eq. (4) holds for every taut band; a slack band carries nothing.
+
+With no bound active they are exactly eqs. (17)-(18) and (1), so the QP's
+solution equals ``N x = s`` whenever the latter has ``R, T >= 0``.
+
+**Moment prescribed (heel down, beyond the paper).**  With ``M`` given and
+``R_0 = 1 - sum R >= 0`` free, eq. (2b) becomes ``sum (d_j - x_R) R_j = M - x_R``,
+with the floor rotating about the heel contact (its multiplier ``phi``: the
+floor under head ``j`` rises ``phi (d_j - x_R)``), and ``sum R <= 1`` (``R_0 >= 0``)
+complementary to the heel's gap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .assembly import AssembledFoot
+from .errors import IndeterminateError, InfeasibleLoadError
+from .parameters import N_RAYS
+from .problem import QuadraticProgram
+
+__all__ = [
+    "BilateralSolution",
+    "bilateral_system",
+    "check_determinate",
+    "contact_qp",
+    "solve_bilateral",
+]
+
+_NAMES = tuple(f"R{j}" for j in range(1, 6)) + tuple(f"T{j}" for j in range(1, 6))
+
+
+@dataclass(frozen=True, eq=False)
+class BilateralSolution:
+    """The paper's solution: every head on the floor, every band taut, signs ignored."""
+
+    R: np.ndarray
+    T: np.ndarray
+    M: float
+    R0: float
+
+    @property
+    def valid(self) -> bool:
+        """``True`` when it is physical: ``R_j >= 0``, ``T_j >= 0`` and ``R_0 >= 0``."""
+        return bool(np.all(self.R >= 0) and np.all(self.T >= 0) and self.R0 >= 0)
+
+    def as_dict(self) -> dict:
+        return {"R": self.R.tolist(), "T": self.T.tolist(), "M": float(self.M)}
+
+
+def bilateral_system(foot: AssembledFoot) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's ``N x = s`` (eqs. 17-21), ``x = [R_1..R_5, T_1..T_5, M]``.
+
+    Rows: aponeurosis ``T_k - k_k u_k = v_k theta_k`` (eq. 17); coplanarity
+    ``(w_j - Delta_j) - (w_{j+1} - Delta_{j+1}) = 0`` (eq. 18); moment
+    ``sum d_j R_j - M = -x_R R_0`` (eq. 2); force ``sum R_j = 1 - R_0`` (eq. 1).
+
+    Raises
+    ------
+    ValueError
+        For a load case that prescribes the moment (not the paper's system).
+    """
+    if foot.case.prescribes_moment:
+        raise ValueError("the paper's system (21) prescribes the heel share, not the moment")
+    n = N_RAYS
+    r0 = foot.case.heel_load or 0.0
+    c = foot.compliance
+    P = foot.force_map
+    # u = uR R + uT T, w = wR R + wT T (eqs. 13-16)
+    VU_R, VU_T = P[:, :n], P[:, n:]
+    uR = c.A @ VU_R[:n] + c.B @ VU_R[n:]
+    uT = c.A @ VU_T[:n] + c.B @ VU_T[n:]
+    vR = c.C @ VU_R[:n] + c.D @ VU_R[n:]
+    vT = c.C @ VU_T[:n] + c.D @ VU_T[n:]
+    cw, sw = np.diag(P[:n, :n]), np.diag(P[n:, :n])  # cos(theta), sin(theta) or 0
+    wR = cw[:, None] * vR - sw[:, None] * uR
+    wT = cw[:, None] * vT - sw[:, None] * uT
+    k = foot.stiffness
+    N = np.zeros((2 * n + 1, 2 * n + 1))
+    s = np.zeros(2 * n + 1)
+    N[:n, :n] = -k[:, None] * uR
+    N[:n, n : 2 * n] = np.eye(n) - k[:, None] * uT
+    s[:n] = foot.pretension
+    N[n : 2 * n - 1, :n] = wR[:-1] - wR[1:]
+    N[n : 2 * n - 1, n : 2 * n] = wT[:-1] - wT[1:]
+    s[n : 2 * n - 1] = foot.delta[:-1] - foot.delta[1:]
+    N[2 * n - 1, :n] = foot.arm
+    N[2 * n - 1, 2 * n] = -1.0
+    s[2 * n - 1] = -foot.heel_arm * r0
+    N[2 * n, :n] = 1.0
+    s[2 * n] = 1.0 - r0
+    return N, s
+
+
+def check_determinate(foot: AssembledFoot) -> None:
+    """Raise :class:`IndeterminateError` if the contact forces are not determined.
+
+    Rigid metatarsals with rigid joints (all ``alpha = 0``) leave ``G = 0``: any
+    ``R`` on the floor's plane balances the load (p. 998).  More generally the
+    energy must be strictly convex on the equality's null space.
+    """
+    c = foot.compliance
+    if not any(np.any(getattr(c, m)) for m in "ABCD"):
+        raise IndeterminateError(
+            "rigid metatarsals with rigid joints (alpha = 0): the load distribution "
+            "among the heads is undetermined (any R on the floor plane balances the "
+            "load); make the metatarsals flexible or give alpha > 0"
+        )
+    qp = contact_qp(foot, check=False)
+    Z = _null_space(qp.A)
+    ev = np.linalg.eigvalsh(Z.T @ qp.P @ Z)
+    if ev[0] <= 1e-13 * max(ev[-1], 1e-300):
+        raise IndeterminateError(
+            "the compliance is singular on the admissible forces (some rays are rigid "
+            "with rigid joints): the load distribution is undetermined"
+        )
+
+
+def _null_space(A: np.ndarray) -> np.ndarray:
+    _, sv, vt = np.linalg.svd(A)
+    rank = int(np.sum(sv > 1e-12 * max(sv.max(initial=0.0), 1.0)))
+    return vt[rank:].T
+
+
+def contact_qp(foot: AssembledFoot, *, check: bool = True) -> QuadraticProgram:
+    """The contact problem as a :class:`~footqp.problem.QuadraticProgram`.
+
+    Variable order ``[R_1..R_5, T_1..T_5]``; all bounded below by 0.
+
+    * heel share given (or heel up): ``A = [1 1 1 1 1 0 0 0 0 0]``, ``b = 1 - R_0``, no ``G``;
+    * moment given (heel down): ``A = [d - x_R, 0]``, ``b = M - x_R``;
+      ``G = [1 1 1 1 1 0 0 0 0 0]``, ``h = 1`` (``R_0 >= 0``).
+
+    Raises
+    ------
+    InfeasibleLoadError
+        A moment the heel and the heads cannot balance (the foot would tip).
+    IndeterminateError
+        See :func:`check_determinate` (when ``check``).
+    """
+    n = N_RAYS
+    ones = np.concatenate([np.ones(n), np.zeros(n)])
+    if foot.case.prescribes_moment:
+        lever = foot.arm - foot.heel_arm
+        target = foot.case.moment - foot.heel_arm
+        if not 0.0 < target <= lever.max():
+            lo, hi = foot.heel_arm, float(foot.arm.max())
+            raise InfeasibleLoadError(
+                f"moment {foot.case.moment:g} W L cannot be balanced: with the heel down "
+                f"the heel and heads balance moments in ({lo:.4f}, {hi:.4f}] W L "
+                f"(x_R, max d_j); outside it the foot tips "
+                f"{'backwards onto the heel' if target <= 0 else 'forwards over the heads'}"
+            )
+        A = np.concatenate([lever, np.zeros(n)])[None, :]
+        b = np.array([target])
+        G = ones[None, :]
+        h = np.array([1.0])
+    else:
+        A = ones[None, :]
+        b = np.array([1.0 - (foot.case.heel_load or 0.0)])
+        G = np.zeros((0, 2 * n))
+        h = np.zeros(0)
+    qp = QuadraticProgram(
+        P=foot.hessian, q=foot.linear, A=A, b=b, G=G, h=h, lb=np.zeros(2 * n), names=_NAMES
+    )
+    if check:
+        check_determinate(foot)
+    return qp
+
+
+def solve_bilateral(foot: AssembledFoot) -> BilateralSolution:
+    """The paper's method: solve ``N x = s`` (eq. 21), ignoring the signs of the forces.
+
+    With the moment prescribed (beyond the paper), the bilateral solution keeps
+    the heel on the floor with ``R_0 = 1 - sum R`` of either sign: the QP's KKT
+    system with no bound active.
+    """
+    n = N_RAYS
+    if not foot.case.prescribes_moment:
+        N, s = bilateral_system(foot)
+        x = np.linalg.solve(N, s)
+        R, T, M = x[:n], x[n : 2 * n], float(x[2 * n])
+        return BilateralSolution(R, T, M, float(foot.case.heel_load or 0.0))
+    qp = contact_qp(foot)
+    kkt = np.block([[qp.P, qp.A.T], [qp.A, np.zeros((1, 1))]])
+    sol = np.linalg.solve(kkt, np.concatenate([-qp.q, qp.b]))
+    R, T = sol[:n], sol[n : 2 * n]
+    return BilateralSolution(R, T, float(foot.case.moment), float(1.0 - R.sum()))

@@ -1,0 +1,170 @@
+"""A load case: how the foot stands, in the units a person types."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .errors import LoadCaseError
+
+__all__ = ["KINEMATICS", "METATARSAL_MODELS", "METATARSALS", "LoadCase"]
+
+KINEMATICS = ("paper", "exact")
+METATARSALS = ("flexible", "rigid")
+METATARSAL_MODELS = ("printed", "section")
+
+
+def _finite(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise LoadCaseError(name, value, "is not a number") from None
+    if not math.isfinite(v):
+        raise LoadCaseError(name, value, "must be finite (no NaN or inf)")
+    return v
+
+
+@dataclass(frozen=True)
+class LoadCase:
+    """How the foot is loaded and modelled (one column of the paper's Table 1).
+
+    Parameters
+    ----------
+    heel_height_cm
+        ``h``: 0 puts the heel down; ``h > 0`` raises it, tilting ray ``j`` by
+        ``theta_j`` with ``sin(theta_j) = h / (x_0j - x_R)`` (inferred rule, NOTES).
+    heel_load
+        ``R_0``, the fraction of ``W`` carried by the heel (eq. 1); heel down only,
+        in ``[0, 1)``.  With the heel down and no ``moment``, defaults to 0 (as in
+        all 28 cases of the paper).
+    moment
+        ``M`` in units of ``W L`` (eq. 2b), prescribed instead of ``heel_load``
+        (heel down only): the heel share then follows, with ``R_0 >= 0``.
+    beta_deg
+        ``beta``, tilt of the floor plane of the heads, degrees; ``> 0`` is
+        supination, which loads ray 5 (eq. 3, Fig. 3).
+    alpha_deg
+        Joint constants in degrees of rotation per moment ``W L`` (the paper's
+        ``alpha = pi/180`` is ``1.0``): one number for every joint, one per joint
+        in ``FootParameters.joint_names`` order, or a mapping joint name ->
+        value.  ``None`` takes the parameter set's ``joint_alpha_deg_per_WL``.
+        0 makes the joints rigid.
+    metatarsals
+        ``"flexible"`` or ``"rigid"``.
+    kinematics
+        ``"paper"`` (``U_j = T_j``, ``w_j = v_j cos theta_j``: reproduces Table 1)
+        or ``"exact"`` (eqs. 3 and 5 as printed, with the ``sin theta_j`` terms).
+        Identical with the heel down.
+    metatarsal_model
+        ``"printed"`` (the paper's case-1 diagonals, reproduce Table 1) or
+        ``"section"`` (quadrature of eqs. 6-8 over the section data).
+    """
+
+    heel_height_cm: float = 0.0
+    heel_load: float | None = None
+    moment: float | None = None
+    beta_deg: float = 0.0
+    alpha_deg: float | Sequence[float] | Mapping[str, float] | None = None
+    metatarsals: str = "flexible"
+    kinematics: str = "paper"
+    metatarsal_model: str = "printed"
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        h = _finite("heel_height_cm", self.heel_height_cm)
+        if h < 0:
+            raise LoadCaseError("heel_height_cm", self.heel_height_cm, "must be >= 0")
+        set_(self, "heel_height_cm", h)
+        beta = _finite("beta_deg", self.beta_deg)
+        if not -45.0 < beta < 45.0:
+            raise LoadCaseError("beta_deg", self.beta_deg, "must lie in (-45, 45) degrees")
+        set_(self, "beta_deg", beta)
+        if self.heel_load is not None and self.moment is not None:
+            raise LoadCaseError(
+                "moment", self.moment, "give either heel_load or moment, not both"
+            )
+        if self.heel_load is not None:
+            r0 = _finite("heel_load", self.heel_load)
+            if h > 0:
+                raise LoadCaseError(
+                    "heel_load", self.heel_load,
+                    f"a heel share needs the heel down (heel_height_cm = {h})",
+                )
+            if not 0.0 <= r0 < 1.0:
+                raise LoadCaseError("heel_load", self.heel_load, "must lie in [0, 1)")
+            set_(self, "heel_load", r0)
+        if self.moment is not None:
+            m = _finite("moment", self.moment)
+            if h > 0:
+                raise LoadCaseError(
+                    "moment", self.moment,
+                    f"a prescribed moment needs the heel down (heel_height_cm = {h}); "
+                    "with the heel raised M follows from equilibrium",
+                )
+            set_(self, "moment", m)
+        if self.heel_load is None and self.moment is None and h == 0:
+            set_(self, "heel_load", 0.0)
+        set_(self, "alpha_deg", _alpha(self.alpha_deg))
+        for name, allowed in (
+            ("metatarsals", METATARSALS),
+            ("kinematics", KINEMATICS),
+            ("metatarsal_model", METATARSAL_MODELS),
+        ):
+            if getattr(self, name) not in allowed:
+                raise LoadCaseError(name, getattr(self, name), f"must be one of {allowed}")
+
+    @property
+    def heel_down(self) -> bool:
+        return self.heel_height_cm == 0.0
+
+    @property
+    def prescribes_moment(self) -> bool:
+        return self.moment is not None
+
+    def replace(self, **changes) -> LoadCase:
+        """A copy with some fields changed, validated again."""
+        return replace(self, **changes)
+
+    def describe(self) -> str:
+        heel = "heel down" if self.heel_down else f"heel up {self.heel_height_cm:g} cm"
+        if self.moment is not None:
+            heel += f", M = {self.moment:g} W L"
+        elif self.heel_load:
+            heel += f", heel share {self.heel_load:g}"
+        a = self.alpha_deg
+        alpha = f"alpha {a:g} deg/WL" if isinstance(a, float) else "per-joint alpha"
+        return (
+            f"{heel}, {self.metatarsals} metatarsals ({self.metatarsal_model}), {alpha}, "
+            f"beta {self.beta_deg:g} deg, {self.kinematics} kinematics"
+        )
+
+    def __hash__(self):
+        a = self.alpha_deg
+        key = tuple(sorted(a.items())) if isinstance(a, Mapping) else a
+        return hash((self.heel_height_cm, self.heel_load, self.moment, self.beta_deg, key,
+                     self.metatarsals, self.kinematics, self.metatarsal_model))
+
+
+def _alpha(alpha):
+    if alpha is None:
+        return None
+    if isinstance(alpha, Mapping):
+        out = {}
+        for k, v in alpha.items():
+            fv = _finite(f"alpha_deg[{k!r}]", v)
+            if fv < 0:
+                raise LoadCaseError(f"alpha_deg[{k!r}]", v, "must be >= 0")
+            out[str(k)] = fv
+        return out
+    if np.ndim(alpha) == 0:
+        fv = _finite("alpha_deg", alpha)
+        if fv < 0:
+            raise LoadCaseError("alpha_deg", alpha, "must be >= 0")
+        return fv
+    vals = tuple(_finite("alpha_deg", v) for v in np.asarray(alpha, dtype=object).ravel())
+    if any(v < 0 for v in vals):
+        raise LoadCaseError("alpha_deg", alpha, "must be >= 0")
+    return vals

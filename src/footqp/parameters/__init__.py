@@ -1,0 +1,135 @@
+"""Parameter sets as data: packaged TOML files, loaded and validated.
+
+>>> from footqp.parameters import load_parameters
+>>> foot = load_parameters("salathe1986")
+>>> foot.head_x_cm.tolist()
+[13.71, 14.61, 13.95, 12.66, 11.8]
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from importlib import resources
+from pathlib import Path
+
+from ..errors import ParameterError
+from ._schema import FIELDS, FieldDoc, FootParameters, Joint, N_RAYS
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "FIELDS",
+    "FieldDoc",
+    "FootParameters",
+    "Joint",
+    "N_RAYS",
+    "available_parameter_sets",
+    "load_parameters",
+    "parameters_from_toml",
+    "parameters_to_toml",
+]
+
+
+def available_parameter_sets() -> tuple[str, ...]:
+    """Names of the packaged parameter sets."""
+    files = resources.files(__name__)
+    return tuple(
+        sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+    )
+
+
+def load_parameters(name_or_path: str | os.PathLike = "salathe1986") -> FootParameters:
+    """Load a packaged parameter set by name, or a TOML file by path.
+
+    Parameters
+    ----------
+    name_or_path
+        A packaged set (see :func:`available_parameter_sets`) or a path to a
+        TOML file in the layout that ``footqp params show NAME --toml`` writes.
+
+    Raises
+    ------
+    ParameterError
+        Unknown name, unreadable file or invalid values (the message names the field).
+    """
+    text_name = os.fspath(name_or_path)
+    if text_name in available_parameter_sets():
+        text = resources.files(__name__).joinpath(text_name + ".toml").read_text("utf-8")
+        return parameters_from_toml(text)
+    path = Path(text_name)
+    if path.suffix == ".toml" or path.exists():
+        try:
+            text = path.read_text("utf-8")
+        except OSError as exc:
+            raise ParameterError("<file>", text_name, f"cannot be read ({exc})") from None
+        return parameters_from_toml(text)
+    raise ParameterError(
+        "<name>",
+        text_name,
+        f"is neither a packaged parameter set {list(available_parameter_sets())} nor a file",
+    )
+
+
+def parameters_from_toml(text: str) -> FootParameters:
+    """Parse and validate a parameter set from TOML text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError("<toml>", "...", f"is not valid TOML ({exc})") from None
+    return FootParameters.from_dict(data)
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):  # validated objects never get here
+            raise ValueError(value)
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    raise TypeError(type(value))
+
+
+def _comment(name: str) -> str:
+    doc = FIELDS.get(name)
+    if doc is None:
+        return ""
+    tag = "INFERRED; " if doc.inferred else ""
+    desc = f"{doc.description}; " if doc.description else ""
+    return f"# {desc}[{doc.unit}] {tag}source: {doc.source}\n"
+
+
+def parameters_to_toml(params: FootParameters) -> str:
+    """Write a parameter set as TOML, each field preceded by its unit and source.
+
+    ``parameters_from_toml(parameters_to_toml(p)) == p`` for every valid ``p``.
+    """
+    data = params.to_dict()
+    tables = {"printed_metatarsal_compliance", "joint_alpha_deg_per_WL"}
+    lines = [f"# footqp parameter set {params.name!r}\n"]
+    for key, value in data.items():
+        if key in tables or key == "proximal_joints":
+            continue
+        lines.append(_comment(key) + f"{key} = {_fmt(value)}\n")
+    for key in ("printed_metatarsal_compliance", "joint_alpha_deg_per_WL"):
+        if key in data:
+            lines.append("\n" + _comment(key) + f"[{key}]\n")
+            for k, v in data[key].items():
+                lines.append(f"{k} = {_fmt(v)}\n")
+    lines.append("\n" + _comment("proximal_joints"))
+    for j in data["proximal_joints"]:
+        lines.append("[[proximal_joints]]\n")
+        for k, v in j.items():
+            lines.append(f"{k} = {_fmt(v)}\n")
+        lines.append("\n")
+    return "".join(lines)
