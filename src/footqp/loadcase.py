@@ -10,7 +10,7 @@ import numpy as np
 
 from .errors import LoadCaseError
 
-__all__ = ["KINEMATICS", "METATARSAL_MODELS", "METATARSALS", "LoadCase"]
+__all__ = ["KINEMATICS", "METATARSALS", "METATARSAL_MODELS", "LoadCase"]
 
 KINEMATICS = ("paper", "exact")
 METATARSALS = ("flexible", "rigid")

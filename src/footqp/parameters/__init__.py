@@ -15,7 +15,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import ParameterError
-from ._schema import FIELDS, FieldDoc, FootParameters, Joint, N_RAYS
+from ._schema import FIELDS, N_RAYS, FieldDoc, FootParameters, Joint
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -24,10 +24,10 @@ else:  # pragma: no cover
 
 __all__ = [
     "FIELDS",
+    "N_RAYS",
     "FieldDoc",
     "FootParameters",
     "Joint",
-    "N_RAYS",
     "available_parameter_sets",
     "load_parameters",
     "parameters_from_toml",

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["FIELDS", "FieldDoc", "FootParameters", "Joint", "N_RAYS"]
+__all__ = ["FIELDS", "N_RAYS", "FieldDoc", "FootParameters", "Joint"]
 
 #: Number of rays (metatarsals) of the model.
 N_RAYS = 5
@@ -262,7 +262,7 @@ class FootParameters:
     notes: str = field(default="", compare=False)
 
     # ------------------------------------------------------------------ checks
-    def __post_init__(self):  # noqa: C901 - one rule after another, in field order
+    def __post_init__(self):
         set_ = object.__setattr__
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError("name", self.name, "must be a non-empty string")
