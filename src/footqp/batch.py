@@ -1,0 +1,385 @@
+"""Many load cases of one foot at once: batched assembly and exact batched solves.
+
+:func:`solve_many` is :func:`footqp.solve` (with the exact active-set backend)
+vectorised over a batch of load cases: the compliance is assembled for the
+whole batch (one joint term per joint, scaled by each case's alpha), the ray
+angles, aponeurosis terms and floor tilt per case, and the QPs are solved by
+:func:`footqp.solvers.batch.solve_batch`, in chunks so memory stays bounded.
+When every case shares heel height and alpha (the foot is fixed, only beta and
+the heel share or moment vary) the KKT inverses are cached per active set.
+
+Every answer carries its KKT residual; an answer above ``tolerance`` is an
+error, never a number.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from .compliance import (
+    DEFAULT_QUADRATURE_POINTS,
+    joint_alphas,
+    joint_compliance,
+    metatarsal_compliance,
+)
+from .errors import IndeterminateError, InfeasibleLoadError, LoadCaseError, SolverError
+from .loadcase import KINEMATICS, METATARSAL_MODELS, METATARSALS
+from .parameters import N_RAYS, FootParameters
+from .solvers.batch import SharedKKT, solve_batch
+from .units import Scales
+
+__all__ = ["BatchSolution", "iter_solve_many", "solve_many"]
+
+DEFAULT_CHUNK = 4096
+#: Largest accepted KKT residual per case (non-dimensional).
+BATCH_TOLERANCE = 1e-10
+
+
+@dataclass(frozen=True, eq=False)
+class BatchSolution:
+    """Results of many load cases, one row per case (non-dimensional, as the paper).
+
+    Attributes
+    ----------
+    R, T, gap, slack
+        ``(N, 5)``: head reactions, aponeurosis forces, head lift-off gaps and band
+        slacks (see :class:`footqp.ContactSolution`).
+    M, R0
+        ``(N,)``: talus moment and heel reaction.
+    floor
+        ``(N,)``: floor height (heel share given / heel up) or floor rotation about
+        the heel (moment given).
+    heel_gap
+        ``(N,)``: heel height above the floor (moment given), else NaN.
+    residual
+        ``(N,)``: max KKT residual of each answer.
+    iterations
+        ``(N,)``: active-set solves per case.
+    fallback
+        ``(N,)``: the case needed the single-QP method.
+    """
+
+    R: np.ndarray
+    T: np.ndarray
+    M: np.ndarray
+    R0: np.ndarray
+    gap: np.ndarray
+    slack: np.ndarray
+    floor: np.ndarray
+    heel_gap: np.ndarray
+    residual: np.ndarray
+    iterations: np.ndarray
+    fallback: np.ndarray
+
+    def __len__(self) -> int:
+        return self.R.shape[0]
+
+    @property
+    def status(self) -> np.ndarray:
+        """Per case: ``"solved"`` or ``"solved-fallback"``."""
+        return np.where(self.fallback, "solved-fallback", "solved")
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Result columns for a table: R1..R5, T1..T5, M, R0, gap1..5, slack1..5, ..."""
+        out: dict[str, np.ndarray] = {}
+        for name in ("R", "T"):
+            for j in range(N_RAYS):
+                out[f"{name}{j + 1}"] = getattr(self, name)[:, j]
+        out["M"] = self.M
+        out["R0"] = self.R0
+        for name in ("gap", "slack"):
+            for j in range(N_RAYS):
+                out[f"{name}{j + 1}"] = getattr(self, name)[:, j]
+        out["floor"] = self.floor
+        out["heel_gap"] = self.heel_gap
+        out["kkt_residual"] = self.residual
+        out["status"] = self.status
+        return out
+
+    @classmethod
+    def concatenate(cls, parts: list[BatchSolution]) -> BatchSolution:
+        names = cls.__dataclass_fields__
+        return cls(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in names})
+
+
+def _column(name: str, value, n: int | None) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim > 1:
+        raise LoadCaseError(name, value, "must be a number or a 1-D array")
+    return arr
+
+
+def _check_rows(name: str, bad: np.ndarray, values: np.ndarray, reason: str, offset: int):
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise LoadCaseError(name, float(values[i]), f"row {offset + i}: {reason}")
+
+
+def _prepare_inputs(heel_height_cm, beta_deg, alpha_deg, heel_load, moment, joint_alpha_deg):
+    cols = {
+        "heel_height_cm": _column("heel_height_cm", heel_height_cm, None),
+        "beta_deg": _column("beta_deg", beta_deg, None),
+    }
+    if joint_alpha_deg is None:
+        cols["alpha_deg"] = _column("alpha_deg", alpha_deg, None)
+    if heel_load is not None and moment is not None:
+        raise LoadCaseError("moment", "...", "give either heel_load or moment, not both")
+    if heel_load is not None:
+        cols["heel_load"] = _column("heel_load", heel_load, None)
+    if moment is not None:
+        cols["moment"] = _column("moment", moment, None)
+    sizes = {k: v.size for k, v in cols.items() if v.ndim == 1}
+    if joint_alpha_deg is not None:
+        ja = np.asarray(joint_alpha_deg, dtype=float)
+        if ja.ndim == 2:
+            sizes["joint_alpha_deg"] = ja.shape[0]
+    n = max(sizes.values(), default=1)
+    for k, s in sizes.items():
+        if s != n:
+            raise LoadCaseError(k, f"{s} values", f"all columns need the same length ({n})")
+    cols = {k: np.broadcast_to(v, (n,)) for k, v in cols.items()}
+    return n, cols
+
+
+def iter_solve_many(
+    params: FootParameters,
+    *,
+    heel_height_cm=0.0,
+    beta_deg=0.0,
+    alpha_deg=None,
+    joint_alpha_deg=None,
+    heel_load=None,
+    moment=None,
+    metatarsals: str = "flexible",
+    kinematics: str = "paper",
+    metatarsal_model: str = "printed",
+    chunk_size: int = DEFAULT_CHUNK,
+    tolerance: float = BATCH_TOLERANCE,
+    n_points: int = DEFAULT_QUADRATURE_POINTS,
+) -> Iterator[BatchSolution]:
+    """Like :func:`solve_many`, yielding one :class:`BatchSolution` per chunk.
+
+    Use it to stream a large sweep to disk with memory bounded by ``chunk_size``.
+    Inputs are validated chunk by chunk: a bad row raises
+    :class:`~footqp.errors.LoadCaseError` naming the row and column after the
+    chunks before it have been yielded.
+    """
+    if not isinstance(params, FootParameters):
+        raise TypeError(f"params must be FootParameters, got {type(params).__name__}")
+    for name, value, allowed in (
+        ("metatarsals", metatarsals, METATARSALS),
+        ("kinematics", kinematics, KINEMATICS),
+        ("metatarsal_model", metatarsal_model, METATARSAL_MODELS),
+    ):
+        if value not in allowed:
+            raise LoadCaseError(name, value, f"must be one of {allowed}")
+    if not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    n, cols = _prepare_inputs(
+        heel_height_cm, beta_deg, alpha_deg, heel_load, moment, joint_alpha_deg
+    )
+    names = params.joint_names
+    if joint_alpha_deg is not None:
+        ja = np.asarray(joint_alpha_deg, dtype=float)
+        if ja.shape[-1] != len(names):
+            raise LoadCaseError(
+                "joint_alpha_deg", ja.shape, f"needs {len(names)} columns (joints {list(names)})"
+            )
+        joint_alpha = np.broadcast_to(ja, (n, len(names)))
+    else:
+        a = cols["alpha_deg"]
+        if np.all(np.isnan(a)) and params.joint_alpha_deg_per_WL is not None:
+            joint_alpha = np.broadcast_to(np.rad2deg(joint_alphas(params, None)), (n, len(names)))
+        else:
+            joint_alpha = None  # one alpha per case, in cols["alpha_deg"]
+
+    sc = Scales(params.total_load_N, params.foot_length_cm)
+    # Joint term of each joint for alpha = 1 rad per unit moment (eqs. 9-11).
+    unit = []
+    for j in range(len(names)):
+        e = np.zeros(len(names))
+        e[j] = 1.0
+        c = joint_compliance(params, e)
+        unit.append(np.stack([c.A, c.B, c.C, c.D]))
+    unit = np.stack(unit)  # (J, 4, 5, 5)
+    unit_sum = unit.sum(axis=0)
+    bone = np.zeros((4, N_RAYS, N_RAYS))
+    if metatarsals == "flexible":
+        c = metatarsal_compliance(params, metatarsal_model, n_points)
+        bone = np.stack([c.A, c.B, c.C, c.D])
+    span = params.head_x_cm - params.heel_x_cm
+    x0 = sc.length(params.head_x_cm)
+    yv = float(sc.length(params.talus_load_y_cm))
+    xR = float(sc.length(params.heel_x_cm))
+    z = sc.length(params.head_z_cm)
+    lp = params.aponeurosis_lengths_cm
+    k = sc.stiffness(params.aponeurosis_modulus_N_per_cm2 * params.aponeurosis_area_cm2 / lp)
+    v = k * sc.length(params.windlass_lever_cm)
+    mode_moment = moment is not None
+    shared_cache: dict[tuple, SharedKKT] = {}
+
+    for start in range(0, n, int(chunk_size)):
+        stop = min(n, start + int(chunk_size))
+        sl = slice(start, stop)
+        m = stop - start
+        h = np.asarray(cols["heel_height_cm"][sl], float)
+        beta = np.asarray(cols["beta_deg"][sl], float)
+        for name, arr in (("heel_height_cm", h), ("beta_deg", beta)):
+            _check_rows(name, ~np.isfinite(arr), arr, "must be finite", start)
+        _check_rows("heel_height_cm", h < 0, h, "must be >= 0", start)
+        _check_rows("beta_deg", np.abs(beta) >= 45, beta, "must lie in (-45, 45)", start)
+        if params.heel_angle_rule == "sin":
+            _check_rows("heel_height_cm", h >= span.min(), h,
+                        f"must be below the heel-to-head distance {span.min():.3f} cm", start)
+        if joint_alpha is None:
+            a = np.asarray(cols["alpha_deg"][sl], float)
+            _check_rows("alpha_deg", ~np.isfinite(a), a,
+                        "must be finite (or give joint_alpha_deg)", start)
+            _check_rows("alpha_deg", a < 0, a, "must be >= 0", start)
+            matrix_key = bool((h == h[0]).all() and (a == a[0]).all())
+            alpha_rad = np.deg2rad(a[:1] if matrix_key else a)
+            comp = alpha_rad[:, None, None, None] * unit_sum + bone
+            all_rigid = alpha_rad == 0
+        else:
+            a = np.asarray(joint_alpha[sl], float)
+            bad = ~np.isfinite(a).all(axis=1) | (a < 0).any(axis=1)
+            _check_rows("joint_alpha_deg", bad, np.nanmax(np.abs(a), axis=1),
+                        "must be finite and >= 0", start)
+            matrix_key = bool((h == h[0]).all() and (a == a[0]).all())
+            alpha_rad = np.deg2rad(a[:1] if matrix_key else a)
+            comp = np.einsum("nj,jcab->ncab", alpha_rad, unit) + bone
+            all_rigid = (alpha_rad == 0).all(axis=1)
+        if metatarsals == "rigid" and np.any(all_rigid):
+            i = int(np.argmax(all_rigid))
+            raise IndeterminateError(
+                f"row {start + i}: rigid metatarsals with rigid joints (alpha = 0): the load "
+                "distribution among the heads is undetermined"
+            )
+        if mode_moment or "heel_load" in cols:
+            key = "moment" if mode_moment else "heel_load"
+            r = np.asarray(cols[key][sl], float)
+            _check_rows(key, ~np.isfinite(r), r, "must be finite", start)
+            _check_rows(key, h > 0, h, f"a prescribed {key.replace('_', ' ')} needs the "
+                        "heel down (heel_height_cm = 0)", start)
+        if "heel_load" in cols:
+            r0 = np.asarray(cols["heel_load"][sl], float)
+            _check_rows("heel_load", (r0 < 0) | (r0 >= 1), r0, "must lie in [0, 1)", start)
+        else:
+            r0 = np.zeros(m)
+
+        theta = (np.arctan(h[:, None] / span) if params.heel_angle_rule == "tan"
+                 else np.arcsin(h[:, None] / span))
+        cos, sin = np.cos(theta), np.sin(theta)
+        # with a fixed foot the Hessian is built once (row 0) and shared
+        hc, hs = (cos[:1], sin[:1]) if matrix_key else (cos, sin)
+        sw = hs if kinematics == "exact" else np.zeros_like(hs)
+        Am, Bm, Cm, Dm = comp[:, 0], comp[:, 1], comp[:, 2], comp[:, 3]
+        # H = P'GP + diag(0, 1/k), G = [[C, D], [-A, -B]], P = [[cos, 0], [sin', I]] (eq. 5)
+        ci, cj = hc[:, :, None], hc[:, None, :]
+        si, sj = sw[:, :, None], sw[:, None, :]
+        H = np.empty((comp.shape[0], 2 * N_RAYS, 2 * N_RAYS))
+        if kinematics == "exact":
+            H[:, :N_RAYS, :N_RAYS] = ci * Cm * cj + ci * Dm * sj - si * Am * cj - si * Bm * sj
+            H[:, :N_RAYS, N_RAYS:] = ci * Dm - si * Bm
+        else:  # sin terms vanish
+            H[:, :N_RAYS, :N_RAYS] = ci * Cm * cj
+            H[:, :N_RAYS, N_RAYS:] = ci * Dm
+        # D = -A^T and B = B^T hold exactly (validated), so the lower block is the
+        # transpose of the upper one and H is symmetric by construction
+        H[:, N_RAYS:, :N_RAYS] = np.swapaxes(H[:, :N_RAYS, N_RAYS:], 1, 2)
+        H[:, N_RAYS:, N_RAYS:] = -Bm + np.diag(1.0 / k)
+        H[:, :N_RAYS, :N_RAYS] = 0.5 * (H[:, :N_RAYS, :N_RAYS]
+                                        + np.swapaxes(H[:, :N_RAYS, :N_RAYS], 1, 2))
+        q = np.concatenate([-z * np.tan(np.deg2rad(beta))[:, None], -(v / k) * theta], axis=1)
+        ones = np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
+        if mode_moment:
+            Mv = np.asarray(cols["moment"][sl], float)
+            lever = x0 - xR  # heel down: theta = 0, d_j = x_0j
+            target = Mv - xR
+            bad = (target <= 0) | (target > lever.max())
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                raise InfeasibleLoadError(
+                    f"row {start + i}: moment {Mv[i]:g} W L cannot be balanced (the heel and "
+                    f"heads balance moments in ({xR:.4f}, {x0.max():.4f}] W L); the foot tips"
+                )
+            A = np.concatenate([lever, np.zeros(N_RAYS)])[None, :]
+            b = target[:, None]
+            G = ones[None, :]
+            hh = np.ones((m, 1))
+        else:
+            A = ones[None, :]
+            b = (1.0 - r0)[:, None]
+            G = np.zeros((0, 2 * N_RAYS))
+            hh = np.zeros((m, 0))
+        shared = None
+        P = H
+        if matrix_key:
+            P = H[0]
+            ck = (float(h[0]), np.asarray(a[0]).tobytes())
+            shared = shared_cache.get(ck)
+            if shared is None:
+                shared_cache.clear()  # one foot at a time: bounded memory
+                shared = shared_cache[ck] = SharedKKT(P, A, G)
+        res = solve_batch(P, q, A, b, G, hh, shared=shared)
+        bad = ~(res.residual <= tolerance)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise SolverError(
+                "active-set (batch)", f"row {start + i}: KKT residual {res.residual[i]:.1e} "
+                f"> {tolerance:.0e}"
+            )
+        R, T = res.x[:, :N_RAYS], res.x[:, N_RAYS:]
+        if mode_moment:
+            R0 = 1.0 - R.sum(axis=1)
+            M = np.asarray(cols["moment"][sl], float).copy()
+            heel_gap = res.z[:, 0].copy()
+        else:
+            R0 = r0.copy()
+            arm = x0 * cos - yv * sin
+            M = np.einsum("nj,nj->n", arm, R) + xR * R0
+            heel_gap = np.full(m, np.nan)
+        yield BatchSolution(
+            R=R, T=T, M=M, R0=R0, gap=res.w[:, :N_RAYS], slack=res.w[:, N_RAYS:],
+            floor=-res.y[:, 0], heel_gap=heel_gap, residual=res.residual,
+            iterations=res.iterations, fallback=res.fallback,
+        )
+
+
+def solve_many(params: FootParameters, **kwargs) -> BatchSolution:
+    """Solve many load cases of one foot exactly (vectorised, certified).
+
+    Parameters
+    ----------
+    params
+        The foot.
+    heel_height_cm, beta_deg, alpha_deg, heel_load, moment
+        Numbers or 1-D arrays of one length ``N`` (broadcast): one load case per
+        row, as in :class:`footqp.LoadCase`.  ``alpha_deg`` is one alpha for all
+        joints of a case; ``joint_alpha_deg`` ``(N, J)`` or ``(J,)`` gives one per
+        joint (``params.joint_names`` order).  ``heel_load`` / ``moment`` need the
+        heel down.
+    metatarsals, kinematics, metatarsal_model
+        Shared by the batch (group a mixed table by them).
+    chunk_size
+        Cases per vectorised block (memory ~ 2 kB per case in flight).
+    tolerance
+        Largest accepted KKT residual per case.
+
+    Returns
+    -------
+    BatchSolution
+        The same answers as :func:`footqp.solve` one at a time (to rounding).
+
+    Raises
+    ------
+    LoadCaseError, InfeasibleLoadError, IndeterminateError
+        A bad row, named with its index and column.
+    SolverError
+        A case whose answer fails its KKT certificate.
+    """
+    parts = list(iter_solve_many(params, **kwargs))
+    return BatchSolution.concatenate(parts)

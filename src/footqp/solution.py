@@ -1,0 +1,213 @@
+"""The certified contact solution of one foot under one load case."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .assembly import AssembledFoot
+from .formulation import BilateralSolution, solve_bilateral
+from .parameters import N_RAYS
+from .problem import KKTResiduals
+
+__all__ = ["ContactSolution"]
+
+
+@dataclass(frozen=True, eq=False)
+class ContactSolution:
+    """Forces on the foot with ``R_j >= 0`` and ``T_j >= 0``, and their KKT certificate.
+
+    Non-dimensional as in the paper (forces / W, lengths / L, moments / W L);
+    ``*_N`` / ``*_cm`` properties give physical units.
+
+    Attributes
+    ----------
+    R, T
+        Head reactions ``R_1..R_5`` and aponeurosis forces ``T_1..T_5``.
+    M
+        Moment at the talus (eq. 2), positive clockwise.
+    R0
+        Heel reaction (0 with the heel up).
+    gap
+        Height of each head above the floor plane (0 where ``R_j > 0``): the
+        multiplier of ``R_j >= 0``.
+    slack
+        Slack of each aponeurosis band, ``-(u_j + delta_x_j theta_j / L)``
+        (0 where ``T_j > 0``): the multiplier of ``T_j >= 0``.
+    floor_height
+        Rise of the floor plane at head 1 (``lambda``, the multiplier of
+        ``sum R = 1 - R_0``) when the heel share is given or the heel is up.
+    floor_rotation
+        Rotation of the floor about the heel contact (multiplier of the moment
+        equality) when ``M`` is prescribed; ``None`` otherwise.
+    heel_gap
+        Height of the heel above the floor when ``M`` is prescribed (multiplier of
+        ``R_0 >= 0``), else ``None``.
+    lifted_heads, slack_bands
+        1-based heads off the floor (``R_j = 0``) and bands gone slack (``T_j = 0``).
+    heel_unloaded
+        ``True`` when ``M`` is prescribed and the heel carries nothing.
+    residuals
+        KKT residuals of the unscaled problem (:class:`~footqp.problem.KKTResiduals`).
+    status, solver
+        Backend status and registry name (``+polish`` when polished).
+    setup_time, solve_time, polish_time
+        Seconds.
+    polish_change
+        ``max |x_polished - x_backend|``: the backend's own error (0 unpolished).
+    foot
+        What was solved.
+    """
+
+    R: np.ndarray
+    T: np.ndarray
+    M: float
+    R0: float
+    gap: np.ndarray
+    slack: np.ndarray
+    floor_height: float | None
+    floor_rotation: float | None
+    heel_gap: float | None
+    lifted_heads: tuple[int, ...]
+    slack_bands: tuple[int, ...]
+    heel_unloaded: bool
+    residuals: KKTResiduals
+    status: str
+    solver: str
+    setup_time: float
+    solve_time: float
+    polish_time: float
+    polish_change: float
+    polished: bool
+    foot: AssembledFoot = field(repr=False)
+
+    @classmethod
+    def from_kkt(
+        cls,
+        foot: AssembledFoot,
+        x: np.ndarray,
+        y: np.ndarray,
+        z: np.ndarray,
+        w: np.ndarray,
+        active_bounds: np.ndarray,
+        residuals: KKTResiduals,
+        **meta,
+    ) -> ContactSolution:
+        """Build from a KKT point of :func:`footqp.formulation.contact_qp` (internal)."""
+        n = N_RAYS
+        R, T = x[:n].copy(), x[n : 2 * n].copy()
+        for a in (R, T):
+            a.setflags(write=False)
+        gap, slack = w[:n].copy(), w[n : 2 * n].copy()
+        gap.setflags(write=False)
+        slack.setflags(write=False)
+        if foot.case.prescribes_moment:
+            R0 = float(1.0 - R.sum())
+            M = float(foot.case.moment)
+            floor_height, floor_rotation, heel_gap = None, float(-y[0]), float(z[0])
+            heel_unloaded = bool(z[0] > 0 or abs(R0) <= 1e-14)
+        else:
+            R0 = float(foot.case.heel_load or 0.0)
+            M = float(foot.arm @ R + foot.heel_arm * R0)
+            floor_height, floor_rotation, heel_gap = float(-y[0]), None, None
+            heel_unloaded = False
+        lifted = tuple(int(j) + 1 for j in np.flatnonzero(active_bounds[:n]))
+        slack_b = tuple(int(j) + 1 for j in np.flatnonzero(active_bounds[n : 2 * n]))
+        return cls(R=R, T=T, M=M, R0=R0, gap=gap, slack=slack, floor_height=floor_height,
+                   floor_rotation=floor_rotation, heel_gap=heel_gap, lifted_heads=lifted,
+                   slack_bands=slack_b, heel_unloaded=heel_unloaded, residuals=residuals,
+                   foot=foot, **meta)
+
+    # ------------------------------------------------------------ physical units
+    @property
+    def R_N(self) -> np.ndarray:
+        """Head reactions in newtons."""
+        return self.foot.scales.force_N(self.R)
+
+    @property
+    def T_N(self) -> np.ndarray:
+        """Aponeurosis forces in newtons."""
+        return self.foot.scales.force_N(self.T)
+
+    @property
+    def gap_cm(self) -> np.ndarray:
+        """Head lift-off gaps in cm."""
+        return self.foot.scales.length_cm(self.gap)
+
+    @property
+    def slack_cm(self) -> np.ndarray:
+        """Aponeurosis slacks in cm."""
+        return self.foot.scales.length_cm(self.slack)
+
+    @property
+    def x(self) -> np.ndarray:
+        """``[R, T]``, the QP's variable."""
+        return np.concatenate([self.R, self.T])
+
+    # ------------------------------------------------------------------- checks
+    def equilibrium_residual(self) -> float:
+        """``max(|sum R + R_0 - 1|, |sum d_j R_j + x_R R_0 - M|)`` (eqs. 1-2)."""
+        f = self.foot
+        force = abs(self.R.sum() + self.R0 - 1.0)
+        moment = abs(f.arm @ self.R + f.heel_arm * self.R0 - self.M)
+        return float(max(force, moment))
+
+    def bilateral(self) -> BilateralSolution:
+        """The paper's solution of the same case (signs ignored)."""
+        return solve_bilateral(self.foot)
+
+    def as_dict(self, *, bilateral: bool = True) -> dict:
+        """JSON-ready dict (the keys of ``footqp solve --json``)."""
+        out = {
+            "R": self.R.tolist(),
+            "T": self.T.tolist(),
+            "M": self.M,
+            "R0": self.R0,
+            "gap": self.gap.tolist(),
+            "slack": self.slack.tolist(),
+            "active": {
+                "lifted_heads": list(self.lifted_heads),
+                "slack_bands": list(self.slack_bands),
+                "heel_unloaded": self.heel_unloaded,
+            },
+            "floor": {
+                "height": self.floor_height,
+                "rotation": self.floor_rotation,
+                "heel_gap": self.heel_gap,
+            },
+            "status": self.status,
+            "solver": self.solver,
+            "residuals": self.residuals.as_dict(),
+            "times": {
+                "setup_s": self.setup_time,
+                "solve_s": self.solve_time,
+                "polish_s": self.polish_time,
+            },
+        }
+        if bilateral:
+            out["bilateral"] = self.bilateral().as_dict()
+        return out
+
+    def summary(self) -> str:
+        """A readable table of the solution."""
+        lines = [
+            f"{self.foot.case.describe()}",
+            f"solver {self.solver}: {self.status}; KKT residuals primal "
+            f"{self.residuals.primal:.1e}, dual {self.residuals.dual:.1e}, "
+            f"complementarity {self.residuals.complementarity:.1e}",
+            "  ray        R        T   gap (cm) slack (cm)",
+        ]
+        for j in range(N_RAYS):
+            lines.append(
+                f"  {j + 1:3d} {self.R[j]:8.4f} {self.T[j]:8.4f} {self.gap_cm[j]:10.2e} "
+                f"{self.slack_cm[j]:10.2e}"
+            )
+        lines.append(f"  M = {self.M:.4f} W L, R0 = {self.R0:.4f}")
+        for j in self.lifted_heads:
+            lines.append(f"  head {j} lifted off the floor: gap {self.gap_cm[j - 1]:.3e} cm")
+        for j in self.slack_bands:
+            lines.append(f"  aponeurosis band {j} slack: {self.slack_cm[j - 1]:.3e} cm")
+        if self.heel_unloaded:
+            lines.append("  heel unloaded (R0 = 0)")
+        return "\n".join(lines)

@@ -1,0 +1,139 @@
+"""Exact active-set method for small dense QPs (numpy only).
+
+A primal-dual active-set iteration (Hintermüller, Ito & Kunisch, SIAM J. Optim.
+13, 2002): guess which bounds ``x_i >= lb_i`` and inequalities ``G_j x <= h_j``
+are active, solve the equality-constrained KKT system on that guess exactly,
+and move to the set predicted by ``w_i - (x_i - lb_i) > 0`` and
+``z_j + (G_j x - h_j) > 0``.  When the set repeats, the point satisfies every
+KKT sign condition and is the exact minimiser (up to the rounding of one dense
+solve).  Started from a good guess (the previous solution's set, or a
+backend's approximate answer, which is how :func:`footqp.solve` polishes) it
+stops after one solve.
+
+The iteration is finite for M-matrices but can cycle in general; after
+``max_iter`` solves (or a singular KKT matrix) it falls back to Lemke's finite
+pivoting (:mod:`.lemke`) and then verifies that answer on its own active set.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..problem import QuadraticProgram
+from ._base import SolverResult
+
+__all__ = ["ActiveSet", "kkt_on_active_set", "solve", "solve_active_set"]
+
+ActiveSet = tuple[np.ndarray, np.ndarray]  # (bounds mask (n,), inequality mask (m_in,))
+
+
+def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray):
+    """Exact KKT point with ``x_i = lb_i`` on ``bounds`` and ``G_j x = h_j`` on ``ineq``.
+
+    Returns ``(x, y, z, w)`` in :mod:`footqp.problem`'s convention (``w`` and ``z``
+    zero off the set).  Raises ``numpy.linalg.LinAlgError`` if the system is
+    singular.
+    """
+    free = ~bounds
+    Gi = qp.G[ineq]
+    nf, me, mi = int(free.sum()), qp.m_eq, Gi.shape[0]
+    lbB = qp.lb[bounds]
+    K = np.zeros((nf + me + mi, nf + me + mi))
+    K[:nf, :nf] = qp.P[np.ix_(free, free)]
+    K[:nf, nf : nf + me] = qp.A[:, free].T
+    K[:nf, nf + me :] = Gi[:, free].T
+    K[nf : nf + me, :nf] = qp.A[:, free]
+    K[nf + me :, :nf] = Gi[:, free]
+    rhs = np.concatenate(
+        [
+            -qp.q[free] - qp.P[np.ix_(free, bounds)] @ lbB,
+            qp.b - qp.A[:, bounds] @ lbB,
+            qp.h[ineq] - Gi[:, bounds] @ lbB,
+        ]
+    )
+    sol = np.linalg.solve(K, rhs)
+    x = np.array(qp.lb, dtype=float)
+    x[free] = sol[:nf]
+    y = sol[nf : nf + me]
+    z = np.zeros(qp.m_in)
+    z[ineq] = sol[nf + me :]
+    grad = qp.P @ x + qp.q + qp.A.T @ y + qp.G.T @ z
+    w = np.where(bounds, grad, 0.0)
+    return x, y, z, w
+
+
+def _tolerance(qp: QuadraticProgram) -> float:
+    scale = max(1.0, float(np.abs(qp.q).max(initial=0.0)), float(np.abs(qp.b).max(initial=0.0)),
+                float(np.abs(qp.h).max(initial=0.0)), float(np.abs(qp.lb).max(initial=0.0)))
+    return 1e-13 * scale
+
+
+def solve_active_set(
+    qp: QuadraticProgram,
+    initial: ActiveSet | None = None,
+    *,
+    max_iter: int = 50,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, ActiveSet, int, str]:
+    """Run the primal-dual active-set iteration.
+
+    Returns ``(x, y, z, w, active_set, iterations, how)`` where ``how`` is
+    ``"active-set"`` or ``"lemke-fallback"``.
+    """
+    tol = _tolerance(qp)
+    if initial is None:
+        bounds = np.zeros(qp.n, dtype=bool)
+        ineq = np.zeros(qp.m_in, dtype=bool)
+    else:
+        bounds = np.array(initial[0], dtype=bool).reshape(qp.n)
+        ineq = np.array(initial[1], dtype=bool).reshape(qp.m_in)
+    seen: set[bytes] = set()
+    for it in range(1, max_iter + 1):
+        key = bounds.tobytes() + ineq.tobytes()
+        if key in seen:
+            break  # cycling
+        seen.add(key)
+        try:
+            x, y, z, w = kkt_on_active_set(qp, bounds, ineq)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(x)):
+            break
+        slack = qp.h - qp.G @ x
+        new_bounds = np.where(bounds, w > tol, x - qp.lb < -tol)
+        new_ineq = np.where(ineq, z > tol, slack < -tol)
+        if np.array_equal(new_bounds, bounds) and np.array_equal(new_ineq, ineq):
+            return x, y, z, w, (bounds, ineq), it, "active-set"
+        bounds, ineq = new_bounds, new_ineq
+    # Finite fallback: Lemke's pivoting, then the exact solve on its active set.
+    from . import lemke
+
+    res = lemke.solve(qp, tolerance=None, subsolver=None)
+    if res.x is None or not res.success:
+        raise np.linalg.LinAlgError(f"active-set and Lemke both failed ({res.status})")
+    bounds = res.w > (res.x - qp.lb)
+    ineq = res.z > (qp.h - qp.G @ res.x)
+    x, y, z, w = kkt_on_active_set(qp, bounds, ineq)
+    return x, y, z, w, (bounds, ineq), max_iter + (res.iterations or 0), "lemke-fallback"
+
+
+def solve(
+    qp: QuadraticProgram,
+    *,
+    tolerance: float | None = None,
+    subsolver: str | None = None,
+    warm_start: ActiveSet | None = None,
+    max_iter: int = 50,
+) -> SolverResult:
+    """Backend entry point (registry name ``active-set``); ``tolerance`` is ignored."""
+    t0 = time.perf_counter()
+    try:
+        x, y, z, w, active, it, how = solve_active_set(qp, warm_start, max_iter=max_iter)
+    except np.linalg.LinAlgError as exc:
+        return SolverResult(None, None, None, None, False, f"failed: {exc}", "active-set",
+                            0.0, time.perf_counter() - t0)
+    return SolverResult(
+        x, y, z, w, True, "solved", "active-set", 0.0, time.perf_counter() - t0, it,
+        {"active_set": active, "method": how},
+    )

@@ -1,0 +1,285 @@
+"""Batched exact active-set solves of many small QPs that share their structure.
+
+The same primal-dual active-set iteration as :mod:`.active_set`, vectorised
+over a batch: each QP's KKT system is written at fixed size, the active bounds
+(``x_i = lb_i``) and inactive inequalities (``z_j = 0``) replacing their row and
+column by the identity, so one ``numpy.linalg.solve`` on a stack serves every
+active set at once.  When ``P``, ``A`` and ``G`` are shared by the whole batch
+(one foot, many load cases) the masked KKT matrix depends only on the active
+set, and its inverse is cached per set: a solve is then one small matrix
+product.  :class:`SharedKKT` is that cache; it belongs to the caller (no global
+state).
+
+Every answer is certified by its own KKT residuals; the rare case that the
+iteration does not settle is handed to the single-QP method (with its Lemke
+fallback).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["BatchKKT", "SharedKKT", "solve_batch"]
+
+
+@dataclass(frozen=True, eq=False)
+class BatchKKT:
+    """Solutions of a batch: ``x, y, z, w`` (stacked), active masks, residuals.
+
+    ``residual`` is the max of the primal, dual and complementarity residuals
+    (see :func:`footqp.problem.kkt_residuals`) per QP; ``fallback`` marks QPs that
+    needed the single-QP method.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    w: np.ndarray
+    bounds: np.ndarray
+    ineq: np.ndarray
+    residual: np.ndarray
+    iterations: np.ndarray
+    fallback: np.ndarray
+
+
+def _masked_kkt(P, A, G, bounds, ineq):
+    """Masked KKT matrices, shape (N, s, s) (or (s, s) for unbatched inputs)."""
+    n = P.shape[-1]
+    me, mi = A.shape[-2], G.shape[-2]
+    s = n + me + mi
+    batch = np.broadcast_shapes(P.shape[:-2], A.shape[:-2], G.shape[:-2], bounds.shape[:-1])
+    K = np.zeros((*batch, s, s))
+    K[..., :n, :n] = P
+    K[..., :n, n : n + me] = np.swapaxes(A, -1, -2)
+    K[..., n : n + me, :n] = A
+    K[..., :n, n + me :] = np.swapaxes(G, -1, -2)
+    K[..., n + me :, :n] = G
+    off = np.concatenate([bounds, ~ineq], axis=-1)  # rows/cols replaced by identity
+    idx = np.concatenate([np.arange(n), n + me + np.arange(mi)])
+    mask = np.zeros((*batch, s), dtype=bool)
+    mask[..., idx] = np.broadcast_to(off, (*batch, n + mi))
+    K = np.where(mask[..., :, None] | mask[..., None, :], 0.0, K)
+    diag = np.einsum("...ii->...i", K)
+    diag[...] = np.where(mask, 1.0, diag)
+    return K, mask
+
+
+class SharedKKT:
+    """Cache of masked KKT inverses for one ``(P, A, G)``, keyed by active set.
+
+    Parameters
+    ----------
+    P, A, G
+        Shared QP matrices (``lb = 0`` assumed; shift variables first).
+    """
+
+    def __init__(self, P: np.ndarray, A: np.ndarray, G: np.ndarray):
+        self.P = np.asarray(P, float)
+        self.A = np.asarray(A, float).reshape(-1, self.P.shape[0])
+        self.G = np.asarray(G, float).reshape(-1, self.P.shape[0])
+        self.n, self.me, self.mi = self.P.shape[0], self.A.shape[0], self.G.shape[0]
+        self._weights = 1 << np.arange(self.n + self.mi, dtype=np.int64)
+        self._cache: dict[int, np.ndarray] = {}
+
+    def code(self, bounds: np.ndarray, ineq: np.ndarray) -> np.ndarray:
+        """Integer code of each active set (bit i: bound i; bit n + j: inequality j)."""
+        return np.concatenate([bounds, ineq], axis=-1) @ self._weights
+
+    def inverse(self, code: int, bounds: np.ndarray, ineq: np.ndarray) -> np.ndarray:
+        """``(s, s + n)`` map of one active set: ``rhs @ map = [solution, P x + A'y + G'z]``.
+
+        The first ``s`` columns are the transposed masked KKT inverse; the last
+        ``n`` give the gradient in the same product (computed once per set).
+        """
+        inv = self._cache.get(code)
+        if inv is None:
+            K, _ = _masked_kkt(self.P, self.A, self.G, bounds, ineq)
+            Kinv = np.linalg.inv(K)
+            rows = np.hstack([self.P, self.A.T, self.G.T])  # gradient = rows @ solution
+            inv = np.ascontiguousarray(np.hstack([Kinv.T, (rows @ Kinv).T]))
+            self._cache[code] = inv
+        return inv
+
+    def __len__(self) -> int:
+        return len(self._cache)
+
+
+def _rhs(q, b, h, bounds, ineq):
+    rhs = np.concatenate([-q, b, h], axis=-1)
+    n, me = q.shape[-1], b.shape[-1]
+    rhs[..., :n] = np.where(bounds, 0.0, rhs[..., :n])
+    rhs[..., n + me :] = np.where(ineq, rhs[..., n + me :], 0.0)
+    return rhs
+
+
+def solve_batch(
+    P: np.ndarray,
+    q: np.ndarray,
+    A: np.ndarray,
+    b: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    *,
+    shared: SharedKKT | None = None,
+    bounds0: np.ndarray | None = None,
+    ineq0: np.ndarray | None = None,
+    max_iter: int = 30,
+) -> BatchKKT:
+    """Solve ``N`` QPs ``min 1/2 x'P x + q'x, A x = b, G x <= h, x >= 0`` exactly.
+
+    Parameters
+    ----------
+    P, A, G
+        ``(n, n)``, ``(me, n)``, ``(mi, n)`` shared, or stacked ``(N, ...)``.
+    q, b, h
+        ``(N, n)``, ``(N, me)``, ``(N, mi)``.
+    shared
+        A :class:`SharedKKT` for the shared ``P, A, G`` (reused across calls);
+        created here when the matrices are 2-D and none is given.
+    bounds0, ineq0
+        Warm-start active sets ``(N, n)``, ``(N, mi)``.
+    """
+    q = np.asarray(q, float)
+    N, n = q.shape
+    b = np.asarray(b, float).reshape(N, -1)
+    h = np.asarray(h, float).reshape(N, -1)
+    P, A, G = np.asarray(P, float), np.asarray(A, float), np.asarray(G, float)
+    me, mi = b.shape[1], h.shape[1]
+    A = A.reshape(*A.shape[:-2], me, n) if A.ndim >= 2 else A.reshape(me, n)
+    G = G.reshape(*G.shape[:-2], mi, n) if G.size else np.zeros((*P.shape[:-2], mi, n))
+    is_shared = P.ndim == 2 and A.ndim == 2 and G.ndim == 2
+    if is_shared and shared is None:
+        shared = SharedKKT(P, A, G)
+    tol = 1e-13 * max(1.0, float(np.abs(q).max(initial=0)), float(np.abs(b).max(initial=0)),
+                      float(np.abs(h).max(initial=0)))
+    bounds = np.zeros((N, n), bool) if bounds0 is None else np.array(bounds0, bool)
+    ineq = np.zeros((N, mi), bool) if ineq0 is None else np.array(ineq0, bool)
+    x = np.zeros((N, n))
+    y = np.zeros((N, me))
+    z = np.zeros((N, mi))
+    iterations = np.zeros(N, np.int32)
+    pending = np.arange(N)
+    stuck: list[np.ndarray] = []
+    K_full = None
+    for _ in range(max_iter):
+        if pending.size == 0:
+            break
+        bp, ip = bounds[pending], ineq[pending]
+        rhs = _rhs(q[pending], b[pending], h[pending], bp, ip)
+        if is_shared:
+            codes = shared.code(bp, ip)
+            order = np.argsort(codes, kind="stable")
+            sorted_codes = codes[order]
+            cuts = np.flatnonzero(np.diff(sorted_codes)) + 1
+            starts = np.concatenate([[0], cuts])
+            ends = np.concatenate([cuts, [len(codes)]])
+            rhs_sorted = rhs[order]
+            out_sorted = np.empty((len(codes), rhs.shape[1] + n))
+            for a, e in zip(starts, ends, strict=True):
+                f = order[a]
+                m = shared.inverse(int(sorted_codes[a]), bp[f], ip[f])
+                np.matmul(rhs_sorted[a:e], m, out=out_sorted[a:e])
+            out = np.empty_like(out_sorted)
+            out[order] = out_sorted
+            sol = out[:, : rhs.shape[1]]
+            grad_shared = out[:, rhs.shape[1] :] + q[pending]
+        else:
+            if K_full is None:
+                K_full, _ = _masked_kkt(P, A, G, np.zeros((N, n), bool), np.ones((N, mi), bool))
+            K = K_full[pending]
+            off = np.concatenate([bp, ~ip], axis=1)
+            if off.any():
+                keep = np.ones((len(pending), n + me + mi))
+                keep[:, :n] = ~bp
+                keep[:, n + me :] = ip
+                K = K * keep[:, :, None] * keep[:, None, :]
+                diag = np.einsum("kii->ki", K)
+                diag += 1.0 - keep
+            try:
+                sol = np.linalg.solve(K, rhs[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                sol = np.full_like(rhs, np.nan)
+                for k in range(K.shape[0]):
+                    try:
+                        sol[k] = np.linalg.solve(K[k], rhs[k])
+                    except np.linalg.LinAlgError:
+                        pass
+        xs, ys, zs = sol[:, :n], sol[:, n : n + me], sol[:, n + me :]
+        x[pending], y[pending], z[pending] = xs, ys, zs
+        iterations[pending] += 1
+        Pp = P[pending] if P.ndim == 3 else P
+        Ap = A[pending] if A.ndim == 3 else A
+        Gp = G[pending] if G.ndim == 3 else G
+        grad = grad_shared if is_shared else _grad(Pp, Ap, Gp, xs, ys, zs, q[pending])
+        slack = h[pending] - _matvec(Gp, xs) if mi else np.zeros((len(pending), 0))
+        nb = np.where(bp, grad > tol, xs < -tol)
+        ni = np.where(ip, zs > tol, slack < -tol)
+        finite = np.isfinite(sol).all(axis=1)
+        done = finite & (nb == bp).all(axis=1) & (ni == ip).all(axis=1)
+        bounds[pending] = np.where(finite[:, None], nb, bp)
+        ineq[pending] = np.where(finite[:, None], ni, ip)
+        stuck.append(pending[~finite])  # singular KKT on this set: single-QP method
+        pending = pending[~(done | ~finite)]
+
+    fallback = np.zeros(N, bool)
+    pending = np.concatenate([pending, *stuck]).astype(int)
+    if pending.size:
+        from ..problem import QuadraticProgram
+        from .active_set import solve_active_set
+
+        for k in pending:
+            qp = QuadraticProgram(
+                P=P[k] if P.ndim == 3 else P, q=q[k], A=A[k] if A.ndim == 3 else A, b=b[k],
+                G=G[k] if G.ndim == 3 else G, h=h[k], lb=np.zeros(n),
+            )
+            xk, yk, zk, _, (bk, ik), it, _ = solve_active_set(qp, (bounds[k], ineq[k]))
+            x[k], y[k], z[k], bounds[k], ineq[k] = xk, yk, zk, bk, ik
+            iterations[k] += it
+            fallback[k] = True
+
+    grad = _grad(P, A, G, x, y, z, q)
+    w = np.where(bounds, grad, 0.0)
+    residual = _residuals(A, G, b, h, x, y, z, w, grad)
+    return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback)
+
+
+def _matvec(M, v):
+    """``M @ v`` row-wise for shared ``M`` (2-D) or stacked ``M`` (3-D)."""
+    if M.ndim == 2:
+        return v @ M.T
+    return np.einsum("kij,kj->ki", M, v)
+
+
+def _grad(P, A, G, x, y, z, q):
+    """``P x + q + A'y + G'z`` per QP."""
+    out = _matvec(P, x) + q
+    if A.shape[-2]:
+        out += y @ A if A.ndim == 2 else np.einsum("kij,ki->kj", A, y)
+    if G.shape[-2]:
+        out += z @ G if G.ndim == 2 else np.einsum("kij,ki->kj", G, z)
+    return out
+
+
+def _residuals(A, G, b, h, x, y, z, w, grad):
+    """Max KKT residual per QP (primal, dual, complementarity; lb = 0).
+
+    The terms of :func:`footqp.problem.kkt_residuals`, as columns of one array
+    so a single row-wise max reduces them.
+    """
+    slack = h - _matvec(G, x)
+    terms = np.concatenate(
+        [
+            np.abs(_matvec(A, x) - b),  # equalities
+            -slack,  # inequalities (a positive slack does not count: max with 0 below)
+            -x,  # bounds
+            np.abs(grad - w),  # stationarity
+            -w,
+            -z,  # dual signs
+            np.abs(w * x),
+            np.abs(z * slack),  # complementarity
+        ],
+        axis=1,
+    )
+    return np.maximum(terms.max(axis=1), 0.0)

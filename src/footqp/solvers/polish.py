@@ -1,0 +1,66 @@
+"""Exact polish of an approximate QP answer, and multiplier recovery.
+
+Any backend's answer ``x`` (with or without multipliers) names a guess of the
+active set: bound ``i`` is active when ``x_i - lb_i < w_i`` (or, without
+multipliers, when ``x_i - lb_i`` is below a detection threshold), likewise for
+inequality rows.  Polishing solves the KKT system on that set exactly and
+verifies every sign; if a sign fails, the active-set iteration
+(:mod:`.active_set`) continues from there, so the result is exact either way.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..problem import QuadraticProgram
+from ._base import SolverResult
+from .active_set import ActiveSet, solve_active_set
+
+__all__ = ["detect_active_set", "polish", "recover_multipliers"]
+
+
+def detect_active_set(
+    qp: QuadraticProgram, result: SolverResult, threshold: float = 1e-7
+) -> ActiveSet:
+    """The active set an approximate answer points to."""
+    x = result.x
+    gap = x - qp.lb
+    slack = qp.h - qp.G @ x
+    if result.w is not None:
+        bounds = result.w > gap
+    else:
+        bounds = gap < threshold
+    if result.z is not None and qp.m_in:
+        ineq = result.z > slack
+    else:
+        ineq = slack < threshold
+    return np.asarray(bounds, bool), np.asarray(ineq, bool)
+
+
+def polish(qp: QuadraticProgram, result: SolverResult):
+    """``(x, y, z, w, active_set, iterations)``: exact KKT point from an approximate answer."""
+    guess = detect_active_set(qp, result)
+    x, y, z, w, active, it, _ = solve_active_set(qp, guess)
+    return x, y, z, w, active, it
+
+
+def recover_multipliers(qp: QuadraticProgram, x: np.ndarray, threshold: float = 1e-7):
+    """Least-squares ``(y, z, w)`` for a primal point without multipliers (no polish).
+
+    Stationarity ``P x + q + A'y + G'z - w = 0`` is solved in the least-squares
+    sense with ``w`` supported on the bounds and ``z`` on the rows that are
+    (nearly) active at ``x``.
+    """
+    grad = qp.P @ x + qp.q
+    bounds = (x - qp.lb) < threshold
+    ineq = (qp.h - qp.G @ x) < threshold
+    cols = [qp.A.T, qp.G[ineq].T, -np.eye(qp.n)[:, bounds]]
+    M = np.hstack(cols)
+    sol, *_ = np.linalg.lstsq(M, -grad, rcond=None)
+    me, mi = qp.m_eq, int(ineq.sum())
+    y = sol[:me]
+    z = np.zeros(qp.m_in)
+    z[ineq] = sol[me : me + mi]
+    w = np.zeros(qp.n)
+    w[bounds] = sol[me + mi :]
+    return y, z, w
