@@ -29,49 +29,62 @@ __all__ = [
 class MetatarsalArc:
     """Centre-line of one metatarsal, parametrised by arc length ``s`` from the base.
 
+    The arc is written from the base, ``p(s) = p_1 + sin(ks)/k t_1 + (1 - cos(ks))/k n_1``
+    with ``t_1`` the tangent at the base and ``n_1`` the normal towards the
+    centre, which is the circle of eq. (25) but stays accurate as ``k -> 0``
+    (the centre, at distance ``1/k``, is never needed).
+
     Attributes
     ----------
     base_cm, head_cm
         End points ``(x_1j, y_1j)`` and ``(x_0j, 0)``.
     curvature_per_cm
         ``kappa_j``; 0 for a straight bone.
-    centre_cm
-        Centre ``(x_cj, y_cj)`` of the arc (eq. 24); ``None`` for a straight bone.
-    base_angle
-        Polar angle ``phi_j`` of the base seen from the centre (eq. 24), radians.
+    base_tangent_angle
+        Angle of the tangent at the base below the horizontal (radians): the
+        chord's angle less the half-angle ``asin(kappa c / 2)`` of the arc.
     length_cm
-        Arc length ``l_j`` between base and head (eq. 26).  The paper uses this,
-        not the measured ``l_bj``, "for mathematical consistency" (p. 994).
+        Arc length ``l_j`` between base and head (eq. 26): ``2 asin(kappa c / 2) / kappa``.
+        The paper uses this, not the measured ``l_bj``, "for mathematical
+        consistency" (p. 994).
     """
 
     base_cm: tuple[float, float]
     head_cm: tuple[float, float]
     curvature_per_cm: float
-    centre_cm: tuple[float, float] | None
-    base_angle: float
+    base_tangent_angle: float
     length_cm: float
+
+    @property
+    def centre_cm(self) -> tuple[float, float] | None:
+        """Centre ``(x_cj, y_cj)`` of the circle (eq. 24); ``None`` for a straight bone."""
+        k = self.curvature_per_cm
+        if k == 0.0:
+            return None
+        a = self.base_tangent_angle
+        # normal towards the centre: the tangent (cos a, -sin a) turned clockwise
+        return (self.base_cm[0] - math.sin(a) / k, self.base_cm[1] - math.cos(a) / k)
 
     def points(self, s_cm) -> tuple[np.ndarray, np.ndarray]:
         """``(x_j(s), y_j(s))`` on the centre-line (eq. 25)."""
         s = np.asarray(s_cm, dtype=float)
         k = self.curvature_per_cm
-        if self.centre_cm is None:
-            (x1, y1), (x0, y0) = self.base_cm, self.head_cm
-            t = s / self.length_cm
-            return x1 + t * (x0 - x1), y1 + t * (y0 - y1)
-        xc, yc = self.centre_cm
-        ang = self.base_angle - k * s
-        return xc + np.cos(ang) / k, yc + np.sin(ang) / k
+        a = self.base_tangent_angle
+        along = s * np.sinc(k * s / np.pi)  # sin(ks)/k, exact as k -> 0
+        across = s * np.sin(k * s / 2) * np.sinc(k * s / (2 * np.pi))  # (1 - cos ks)/k
+        tx, ty = math.cos(a), -math.sin(a)
+        nx, ny = -math.sin(a), -math.cos(a)
+        return (self.base_cm[0] + along * tx + across * nx,
+                self.base_cm[1] + along * ty + across * ny)
 
     def tangent_angle(self, s_cm) -> np.ndarray:
-        """Angle ``phi_j(s)`` of the tangent below the horizontal, in (0, pi/2] (eq. 6)."""
+        """Angle ``phi_j(s)`` of the tangent below the horizontal, in (0, pi/2] (eq. 6).
+
+        Walking from base to head the bone turns clockwise (centre on the plantar
+        side), so the angle grows by ``kappa`` per unit length.
+        """
         s = np.asarray(s_cm, dtype=float)
-        if self.centre_cm is None:
-            (x1, y1), (x0, y0) = self.base_cm, self.head_cm
-            return np.full_like(s, math.atan2(y1 - y0, x0 - x1))
-        # Walking clockwise round a centre below the bone, the tangent at polar
-        # angle a points along (sin a, -cos a): pi/2 - a below the horizontal.
-        return math.pi / 2 - (self.base_angle - self.curvature_per_cm * s)
+        return self.base_tangent_angle + self.curvature_per_cm * s
 
 
 def metatarsal_arc(
@@ -79,29 +92,23 @@ def metatarsal_arc(
 ) -> MetatarsalArc:
     """The arc of curvature ``kappa`` from the base to the head, eqs. (24)-(26).
 
-    The centre lies on the perpendicular bisector of the chord, on the plantar
-    side, at distance ``1/kappa`` from both ends.  Angles are taken with
-    ``atan2`` (the OCR'd eq. 26 is garbled; this is the arc it describes).
+    The arc bulges dorsally (centre on the plantar side); its half-angle is
+    ``gamma = asin(kappa c / 2)`` for a chord ``c``, the base tangent lies
+    ``gamma`` above the chord and ``l = 2 gamma / kappa`` (the OCR'd eq. 26 is
+    garbled; this is the arc it describes).
     """
     x1, y1, x0 = float(base_x_cm), float(base_y_cm), float(head_x_cm)
     k = float(curvature_per_cm)
-    cx, cy = x0 - x1, -y1
-    chord = math.hypot(cx, cy)
-    if k == 0.0:
-        return MetatarsalArc((x1, y1), (x0, 0.0), 0.0, None, math.nan, chord)
-    radius = 1.0 / k
-    half = chord / 2.0
-    if half >= radius:
+    chord = math.hypot(x0 - x1, y1)
+    half = k * chord / 2.0
+    if not (k >= 0.0 and half < 1.0):
         raise ValueError(
             f"no arc of curvature {k} /cm joins ({x1}, {y1}) and ({x0}, 0): chord {chord:.4f} cm"
         )
-    # unit normal to the chord pointing to the plantar (lower-left) side
-    nx, ny = cy / chord, -cx / chord
-    dist = math.sqrt(radius**2 - half**2)
-    xc, yc = (x1 + x0) / 2 + nx * dist, y1 / 2 + ny * dist
-    a_base = math.atan2(y1 - yc, x1 - xc)
-    a_head = math.atan2(0.0 - yc, x0 - xc)
-    return MetatarsalArc((x1, y1), (x0, 0.0), k, (xc, yc), a_base, (a_base - a_head) * radius)
+    gamma = math.asin(half)
+    length = chord * (gamma / half if half > 0 else 1.0)
+    chord_angle = math.atan2(y1, x0 - x1)  # below the horizontal, towards the head
+    return MetatarsalArc((x1, y1), (x0, 0.0), k, chord_angle - gamma, length)
 
 
 def metatarsal_arcs(params: FootParameters) -> tuple[MetatarsalArc, ...]:
