@@ -39,7 +39,7 @@ __all__ = [
 
 #: Gauss-Legendre points per bone.  The integrands of (7)-(8) are smooth (ratios of
 #: polynomials and trigonometric functions of s), so the rule converges
-#: exponentially; 24 points agree with 200 to 1e-15 relative on the paper's foot
+#: exponentially; 24 points agree with 200 to 5e-15 relative on the paper's foot
 #: (``tests/test_compliance.py::test_quadrature_converges``).
 DEFAULT_QUADRATURE_POINTS = 24
 

@@ -78,7 +78,9 @@ class MetatarsalArc:
                 self.base_cm[1] + along * ty + across * ny)
 
     def tangent_angle(self, s_cm) -> np.ndarray:
-        """Angle ``phi_j(s)`` of the tangent below the horizontal, in (0, pi/2] (eq. 6).
+        """Angle ``phi_j(s)`` of the tangent below the horizontal (eq. 6).
+
+        It lies in (0, pi/2] for the paper's bones.
 
         Walking from base to head the bone turns clockwise (centre on the plantar
         side), so the angle grows by ``kappa`` per unit length.

@@ -337,9 +337,10 @@ class FootParameters:
             self.head_x_cm - self.metatarsal_base_x_cm, self.metatarsal_base_y_cm
         )
         kappa = self.metatarsal_curvature_per_cm
-        # An arc of radius 1/kappa joins two points only if the chord is <= 2/kappa,
-        # and the bone's tangent stays in (0, pi/2] (eq. 6) only if the arc is less
-        # than a half circle: chord * kappa / 2 < 1 covers both.
+        # An arc of radius 1/kappa joins two points only if the chord is < 2/kappa
+        # (less than a half circle).  Eqs. (6)-(8) do not need the tangent to stay
+        # in (0, pi/2] (the paper's range for its data); a more curved bone may rise
+        # near its base and is still a valid beam.
         bad = kappa * chord / 2.0 >= 1.0
         if np.any(bad):
             j = int(np.argmax(bad))
@@ -479,8 +480,8 @@ class FootParameters:
         """A copy with some fields changed, validated again."""
         return dataclasses.replace(self, **changes)
 
-    def __hash__(self):  # arrays are not hashable; the name and identity are enough
-        return id(self)
+    def __hash__(self):  # arrays are not hashable; equal sets have equal names
+        return hash(self.name)
 
     def __eq__(self, other):
         if not isinstance(other, FootParameters):

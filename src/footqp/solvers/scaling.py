@@ -11,10 +11,17 @@ them instead the equilibrated problem
     \\quad\\text{s.t.}\\quad E A D \\tilde x = E b,\\; F G D \\tilde x \\le F h,\\;
     \\tilde x \\ge D^{-1} lb,
 
-with ``x = D x~``.  ``D`` (variables), ``E`` and ``F`` (constraint rows) come
-from Ruiz equilibration of the KKT matrix ``[[P, A', G'], [A, 0, 0], [G, 0, 0]]``
-(every row and column brought to unit infinity norm, 25 sweeps), and the cost
-factor ``c = 1 / max(1, mean column norm of D P D, |D q|_inf)`` as in OSQP.
+with ``x = D x~``.  By default (``method="hessian"``) ``D`` comes from Ruiz
+equilibration of ``P`` alone (every row and column of ``D P D`` brought to unit
+infinity norm, 25 sweeps), and ``E``, ``F`` then bring every row of ``A D`` and
+``G D`` to unit infinity norm.  ``method="kkt"`` is OSQP's choice instead: Ruiz
+equilibration of the whole KKT matrix ``[[P, A', G'], [A, 0, 0], [G, 0, 0]]``.
+On the foot that is the worse choice: the equality row of ones dominates the
+columns of the R variables, so ``D`` leaves the R block of ``P`` at ~1e-2 while
+the T block goes to ~1, and the condition number of the scaled Hessian *grows*
+(worst paper case: 260 unscaled, 2.6e3 KKT-Ruiz, 14 Hessian-Ruiz), which costs
+ADMM/first-order backends (OSQP, SCS) one to two digits.  The cost factor is
+``c = 1 / max(1, mean column norm of D P D, |D q|_inf)`` as in OSQP.
 Multipliers map back as ``y = E y~ / c``, ``z = F z~ / c``, ``w = w~ / (c D)``.
 """
 
@@ -51,12 +58,31 @@ class Scaling:
         return replace(result, x=x, y=y, z=z, w=w)
 
 
-def scale_qp(qp: QuadraticProgram, iterations: int = 25) -> tuple[QuadraticProgram, Scaling]:
-    """Ruiz-equilibrate ``qp`` (see the module docstring)."""
+def scale_qp(
+    qp: QuadraticProgram, iterations: int = 25, method: str = "hessian"
+) -> tuple[QuadraticProgram, Scaling]:
+    """Ruiz-equilibrate ``qp`` (see the module docstring).
+
+    ``method``: ``"hessian"`` (default: ``D`` from ``P``, then unit rows of the
+    constraints) or ``"kkt"`` (OSQP's: Ruiz on the whole KKT matrix).
+    """
+    if method not in ("hessian", "kkt"):
+        raise ValueError(f"method must be 'hessian' or 'kkt', got {method!r}")
     n, me, mi = qp.n, qp.m_eq, qp.m_in
     P, A, G = np.array(qp.P), np.array(qp.A), np.array(qp.G)
     D, E, F = np.ones(n), np.ones(me), np.ones(mi)
-    for _ in range(iterations):
+    if method == "hessian":
+        for _ in range(iterations):
+            col = np.max(np.abs(D[:, None] * P * D[None, :]), axis=0)
+            D = D / np.sqrt(np.where(col > 0, col, 1.0))
+        D = np.clip(D, 1e-4, 1e4)
+        if me:
+            r = np.max(np.abs(A * D[None, :]), axis=1)
+            E = 1.0 / np.where(r > 0, r, 1.0)
+        if mi:
+            r = np.max(np.abs(G * D[None, :]), axis=1)
+            F = 1.0 / np.where(r > 0, r, 1.0)
+    for _ in range(iterations if method == "kkt" else 0):
         Ps = D[:, None] * P * D[None, :]
         As = E[:, None] * A * D[None, :]
         Gs = F[:, None] * G * D[None, :]

@@ -1,0 +1,85 @@
+"""Clarabel (interior point) through its own Python API.
+
+Clarabel solves ``min 1/2 x'Px + q'x  s.t.  A x + s = b, s in K`` with dual
+``z in K*`` and stationarity ``P x + q + A'z = 0``.  footqp's problem is stacked as
+
+* ``A x + s = b``, ``s`` in the zero cone (equalities),
+* ``G x + s = h``, ``s >= 0`` (inequalities),
+* ``-x + s = -lb``, ``s >= 0`` (bounds),
+
+so Clarabel's ``z`` is directly ``(y, z, w)`` in footqp's convention
+(``P x + q + A'y + G'z - w = 0``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..problem import QuadraticProgram
+from ._base import SolverResult
+
+__all__ = ["solve"]
+
+NAME = "clarabel"
+
+
+def solve(
+    qp: QuadraticProgram,
+    *,
+    tolerance: float | None = None,
+    subsolver: str | None = None,
+    warm_start=None,
+    **options,
+) -> SolverResult:
+    """Solve ``qp`` with Clarabel.
+
+    ``tolerance`` sets ``tol_gap_abs``, ``tol_gap_rel`` and ``tol_feas`` (``None``:
+    Clarabel's defaults); ``options`` are further ``DefaultSettings`` attributes.
+    ``subsolver`` and ``warm_start`` are ignored.
+    """
+    del subsolver, warm_start
+    import clarabel
+    from scipy import sparse
+
+    t0 = time.perf_counter()
+    n, me, mi = qp.n, qp.m_eq, qp.m_in
+    P = sparse.csc_matrix(np.triu(qp.P))
+    Ac = sparse.csc_matrix(np.vstack([qp.A, qp.G, -np.eye(n)]))
+    bc = np.concatenate([qp.b, qp.h, -qp.lb])
+    cones = []
+    if me:
+        cones.append(clarabel.ZeroConeT(me))
+    cones.append(clarabel.NonnegativeConeT(mi + n))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    if tolerance is not None:
+        settings.tol_gap_abs = tolerance
+        settings.tol_gap_rel = tolerance
+        settings.tol_feas = tolerance
+    for key, value in options.items():
+        if not hasattr(settings, key):
+            raise ValueError(f"unknown Clarabel setting {key!r}")
+        setattr(settings, key, value)
+    solver = clarabel.DefaultSolver(P, np.array(qp.q), Ac, bc, cones, settings)
+    t1 = time.perf_counter()
+    sol = solver.solve()
+    t2 = time.perf_counter()
+
+    status = str(sol.status)
+    success = sol.status == clarabel.SolverStatus.Solved
+    if sol.status == clarabel.SolverStatus.AlmostSolved:
+        status = "AlmostSolved (reduced accuracy; not counted as solved)"
+    info = {"obj_val": sol.obj_val, "r_prim": sol.r_prim, "r_dual": sol.r_dual,
+            "wall_time": t2 - t1}
+    x = np.array(sol.x)
+    zc = np.array(sol.z)
+    if x.shape != (n,) or not np.all(np.isfinite(x)):
+        return SolverResult(None, None, None, None, False, status, NAME,
+                            setup_time=t1 - t0, solve_time=sol.solve_time,
+                            iterations=int(sol.iterations), info=info)
+    y, z, w = zc[:me], zc[me:me + mi], zc[me + mi:]
+    return SolverResult(x, y, z, w, bool(success), status, NAME, setup_time=t1 - t0,
+                        solve_time=float(sol.solve_time), iterations=int(sol.iterations),
+                        info=info)

@@ -1,0 +1,194 @@
+"""Lemke's complementary pivoting method on the LCP of a QP (pure numpy).
+
+The QP is turned into the monotone LCP ``w = M z + q >= 0, z >= 0, z'w = 0`` of
+:meth:`footqp.problem.QuadraticProgram.as_lcp` and solved by Lemke's method with
+the covering vector ``e = 1`` and the artificial variable ``z0``:
+
+* tableau ``[I, -M, -e | q]`` (columns ``w``, ``z``, ``z0``), basis ``w``;
+* ``z0`` enters and the row of the most negative ``q_i`` leaves, which makes the
+  basic values non-negative;
+* then the complement of the variable that just left enters; the leaving row is
+  chosen by the minimum-ratio test, ties broken in favour of ``z0`` and then
+  lexicographically (rows of the current basis inverse), which rules out cycling
+  on the degenerate LCPs that equalities produce (``y+`` and ``y-`` columns);
+* ``z0`` leaving the basis is a solution; an entering column with no positive
+  entry is a secondary ray: failure.
+
+For a monotone (copositive-plus) ``M`` ray termination proves the LCP, hence the
+QP, infeasible.  After termination the basic values are recomputed from the
+original data (one dense solve with the final basis, plus one step of iterative
+refinement), so the answer is exact to rounding whatever the pivoting history.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..problem import LinearComplementarityProblem, QuadraticProgram
+from ._base import SolverResult
+
+__all__ = ["LemkeResult", "lemke", "solve"]
+
+NAME = "lemke"
+
+
+class LemkeResult:
+    """Outcome of :func:`lemke`: ``z`` (or ``None``), ``status``, ``iterations``, ``basis``."""
+
+    __slots__ = ("basis", "iterations", "status", "success", "z")
+
+    def __init__(self, z, success, status, iterations, basis):
+        self.z = z
+        self.success = success
+        self.status = status
+        self.iterations = iterations
+        self.basis = basis
+
+    def __repr__(self) -> str:
+        return f"LemkeResult(status={self.status!r}, iterations={self.iterations})"
+
+
+def _lexicographic_row(T: np.ndarray, rows: np.ndarray, col: np.ndarray, k: int,
+                       tol: float) -> int:
+    """Among tied ``rows``, the lexicographically smallest of ``T[i, :k] / col[i]``."""
+    cand = rows
+    for c in range(k):
+        vals = T[cand, c] / col[cand]
+        vmin = vals.min()
+        keep = vals <= vmin + tol * max(1.0, abs(vmin))
+        cand = cand[keep]
+        if cand.size == 1:
+            break
+    return int(cand[0])
+
+
+def lemke(
+    lcp: LinearComplementarityProblem,
+    *,
+    max_iterations: int | None = None,
+    pivot_tol: float = 1e-12,
+    tie_tol: float = 1e-11,
+) -> LemkeResult:
+    """Solve ``lcp`` by Lemke's method (see the module docstring).
+
+    Parameters
+    ----------
+    max_iterations
+        Pivot limit (default ``50 * (k + 1)`` for ``k`` unknowns).
+    pivot_tol
+        Entries of the entering column at or below this (relative to its largest
+        entry) are not pivot candidates.
+    tie_tol
+        Relative tolerance under which ratios count as tied.
+    """
+    M = np.asarray(lcp.M, dtype=float)
+    q = np.asarray(lcp.q, dtype=float)
+    k = q.shape[0]
+    if max_iterations is None:
+        max_iterations = 50 * (k + 1)
+    if k == 0 or np.all(q >= 0):
+        return LemkeResult(np.zeros(k), True, "solved (q >= 0: trivial solution)", 0,
+                           np.arange(k))
+
+    # Columns: 0..k-1 -> w, k..2k-1 -> z, 2k -> z0, last -> rhs.
+    z0 = 2 * k
+    T = np.zeros((k, 2 * k + 2))
+    T[:, :k] = np.eye(k)
+    T[:, k:2 * k] = -M
+    T[:, z0] = -1.0
+    T[:, -1] = q
+    basis = np.arange(k)  # basic variable of each row
+
+    def pivot(r: int, j: int) -> None:
+        T[r] /= T[r, j]
+        col = T[:, j].copy()
+        col[r] = 0.0
+        T[:] -= np.outer(col, T[r])
+        basis[r] = j
+
+    # First pivot: z0 enters, the row of the most negative q leaves.
+    r = int(np.argmin(q))
+    leaving = int(basis[r])
+    pivot(r, z0)
+    iterations = 1
+    status = ""
+    success = False
+    while True:
+        if iterations >= max_iterations:
+            status = f"iteration limit ({max_iterations} pivots) reached"
+            break
+        entering = leaving + k if leaving < k else leaving - k  # complement
+        col = T[:, entering]
+        cmax = np.abs(col).max()
+        pos = np.flatnonzero(col > pivot_tol * max(cmax, 1.0))
+        if pos.size == 0:
+            status = "ray termination: the LCP (hence the QP) has no solution"
+            break
+        rhs = np.maximum(T[pos, -1], 0.0)
+        ratios = rhs / col[pos]
+        rmin = ratios.min()
+        ties = pos[ratios <= rmin + tie_tol * max(1.0, abs(rmin))]
+        z0_row = np.flatnonzero(basis[ties] == z0)
+        if z0_row.size:
+            r = int(ties[z0_row[0]])
+        elif ties.size == 1:
+            r = int(ties[0])
+        else:
+            r = _lexicographic_row(T, ties, col, k, tie_tol)
+        leaving = int(basis[r])
+        pivot(r, entering)
+        iterations += 1
+        if leaving == z0:
+            success = True
+            status = "solved"
+            break
+
+    if not success:
+        return LemkeResult(None, False, status, iterations, basis.copy())
+
+    # Recompute the basic values from the original data:  [I, -M] v = q.
+    full = np.hstack([np.eye(k), -M])
+    B = full[:, basis]
+    try:
+        vb = np.linalg.solve(B, q)
+        vb = vb + np.linalg.solve(B, q - B @ vb)  # one step of iterative refinement
+    except np.linalg.LinAlgError:
+        vb = T[:, -1].copy()
+    if not np.all(np.isfinite(vb)) or vb.min() < -1e-8 * max(1.0, np.abs(vb).max()):
+        vb = T[:, -1].copy()  # ill-conditioned basis: keep the tableau values
+    v = np.zeros(2 * k)
+    v[basis] = np.maximum(vb, 0.0)
+    return LemkeResult(v[k:], True, status, iterations, basis.copy())
+
+
+def solve(
+    qp: QuadraticProgram,
+    *,
+    tolerance: float | None = None,
+    subsolver: str | None = None,
+    warm_start=None,
+    **options,
+) -> SolverResult:
+    """Solve ``qp`` through its LCP with :func:`lemke`.
+
+    ``tolerance``, ``subsolver`` and ``warm_start`` are ignored (the method is
+    exact); ``options`` go to :func:`lemke` (``max_iterations``, ``pivot_tol``,
+    ``tie_tol``).
+    """
+    del tolerance, subsolver, warm_start
+    t0 = time.perf_counter()
+    lcp = qp.as_lcp()
+    t1 = time.perf_counter()
+    res = lemke(lcp, **options)
+    t2 = time.perf_counter()
+    info = {"lcp_size": int(lcp.q.shape[0])}
+    if not res.success:
+        return SolverResult(None, None, None, None, False, res.status, NAME,
+                            setup_time=t1 - t0, solve_time=t2 - t1,
+                            iterations=res.iterations, info=info)
+    x, y, z, w = lcp.to_qp_solution(qp, res.z)
+    info["lcp_complementarity"] = float(np.abs(res.z * (lcp.M @ res.z + lcp.q)).max())
+    return SolverResult(x, y, z, w, True, res.status, NAME, setup_time=t1 - t0,
+                        solve_time=t2 - t1, iterations=res.iterations, info=info)

@@ -1,0 +1,191 @@
+"""Every installed backend of ``footqp.solvers`` against Lemke's exact solution.
+
+* exact backends (registry ``exact=True``): x to 1e-10 and KKT residuals (with the
+  backend's own multipliers, in footqp's sign convention) below 1e-9;
+* iterative backends, on the scaled problem at accuracy ``"high"``: x to 1e-6
+  (PIQP: 5e-6, see ``X_TOL_ITERATIVE``) and KKT residuals below 1e-6;
+* Lemke itself against qpsolvers' daqp, and on all 28 paper cases (both
+  kinematics) and a moment-prescribed QP (one inequality row) to ~1e-12;
+* multipliers against hand-computed values on a tiny QP (equality, inequality and
+  an active bound), which pins every sign;
+* the registry's error for unknown names and its promise not to import backends.
+
+No backend is excluded as broken.  ``active-set`` is tested when its module
+imports (it is written separately) and skipped otherwise.
+"""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from footqp.assembly import assemble
+from footqp.cases import paper_case
+from footqp.errors import SolverNotAvailableError
+from footqp.formulation import contact_qp
+from footqp.loadcase import LoadCase
+from footqp.parameters import load_parameters
+from footqp.problem import QuadraticProgram, kkt_residuals
+from footqp.solvers import available_solvers, list_solvers, solve_qp
+
+CASES = (1, 3, 4, 17, 24, 27)
+EXACT = {s.name for s in list_solvers() if s.exact}
+
+#: Iterative backends that cannot meet 1e-6 at accuracy "high" and the bound they do
+#: meet.  PIQP (interior point) stops with complementarity x_i w_i ~ 1e-10; case 3
+#: has weakly active bounds (T4 = T5 = 0 with w ~ 1.5e-4 and 4.9e-5), so x is off by
+#: ~ 1e-10 / 4.9e-5 ~ 2e-6 there (measured 2.2e-6; the other cases ~1e-8).
+X_TOL_ITERATIVE = {"qpsolvers:piqp": 5e-6, "cvxpy:piqp": 5e-6}
+
+
+def _backends() -> list[str]:
+    names = []
+    for name in available_solvers():
+        if name == "active-set":
+            try:
+                importlib.import_module("footqp.solvers.active_set")
+            except ImportError:
+                continue
+        names.append(name)
+    return names
+
+
+BACKENDS = _backends()
+
+
+@pytest.fixture(scope="module")
+def parameters():
+    return load_parameters()
+
+
+@pytest.fixture(scope="module")
+def problems(parameters):
+    """The test cases' QPs (plus the moment QP, key "M") and Lemke's solutions."""
+    qps = {n: contact_qp(assemble(parameters, paper_case(n))) for n in CASES}
+    qps["M"] = contact_qp(assemble(parameters, LoadCase(heel_height_cm=0, moment=0.5,
+                                                        alpha_deg=10)))
+    ref = {}
+    for key, qp in qps.items():
+        r = solve_qp(qp, "lemke")
+        assert r.success, (key, r.status)
+        ref[key] = r.x
+    return qps, ref
+
+
+def _solve(qp, name):
+    if name in EXACT:
+        return solve_qp(qp, name)
+    return solve_qp(qp, name, accuracy="high", scale=True)
+
+
+@pytest.mark.filterwarnings("ignore")
+@pytest.mark.parametrize("name", BACKENDS)
+def test_backend_matches_lemke(name, problems):
+    qps, ref = problems
+    if name in EXACT:
+        x_tol, kkt_tol = 1e-10, 1e-9
+    else:
+        x_tol, kkt_tol = X_TOL_ITERATIVE.get(name, 1e-6), 1e-6
+    for key, qp in qps.items():
+        r = _solve(qp, name)
+        assert r.success, (name, key, r.status)
+        assert r.solver == name
+        assert r.x is not None and r.x.shape == (qp.n,)
+        err = np.abs(r.x - ref[key]).max()
+        assert err <= x_tol, f"{name}, case {key}: |x - x_lemke| = {err:.2e}"
+        assert r.y is not None and r.z is not None and r.w is not None, (name, key)
+        assert r.y.shape == (qp.m_eq,) and r.z.shape == (qp.m_in,) and r.w.shape == (qp.n,)
+        res = kkt_residuals(qp, r.x, r.y, r.z, r.w)
+        assert res.max <= kkt_tol, f"{name}, case {key}: KKT residuals {res.as_dict()}"
+        assert r.setup_time >= 0 and r.solve_time >= 0
+
+
+# min 1/2|x|^2 + (1, 1, 3)'x  s.t.  x1 + x2 + x3 = 1,  x1 - x2 <= -1/2,  x >= 0:
+# x = (1/4, 3/4, 0), y = -3/2, z = 1/4, w = (0, 0, 3/2).
+TINY = QuadraticProgram(np.eye(3), [1.0, 1.0, 3.0], [[1.0, 1.0, 1.0]], [1.0],
+                        [[1.0, -1.0, 0.0]], [-0.5], [0.0, 0.0, 0.0])
+TINY_SOLUTION = {"x": [0.25, 0.75, 0.0], "y": [-1.5], "z": [0.25], "w": [0.0, 0.0, 1.5]}
+
+
+@pytest.mark.filterwarnings("ignore")
+@pytest.mark.parametrize("scale", [False, True])
+@pytest.mark.parametrize("name", BACKENDS)
+def test_multiplier_signs_on_known_solution(name, scale):
+    r = solve_qp(TINY, name, accuracy="high", scale=scale)
+    assert r.success, r.status
+    tol = 1e-9 if name in EXACT else 1e-6
+    for field, expected in TINY_SOLUTION.items():
+        got = getattr(r, field)
+        assert got is not None, field
+        np.testing.assert_allclose(got, expected, rtol=0, atol=tol, err_msg=f"{name}: {field}")
+
+
+@pytest.mark.skipif("qpsolvers:daqp" not in BACKENDS, reason="daqp not installed")
+def test_lemke_agrees_with_daqp(problems):
+    qps, ref = problems
+    for key, qp in qps.items():
+        r = solve_qp(qp, "qpsolvers:daqp")
+        assert r.success
+        assert np.abs(r.x - ref[key]).max() <= 1e-10, key
+
+
+@pytest.mark.parametrize("kinematics", ["paper", "exact"])
+def test_lemke_all_paper_cases(parameters, kinematics):
+    for n in range(1, 29):
+        qp = contact_qp(assemble(parameters, paper_case(n, kinematics=kinematics)))
+        r = solve_qp(qp, "lemke")
+        assert r.success, (n, r.status)
+        assert r.iterations is not None and r.iterations > 0
+        res = kkt_residuals(qp, r.x, r.y, r.z, r.w)
+        assert res.max <= 1e-12, (n, res.as_dict())
+
+
+def test_lemke_moment_qp(problems):
+    qps, _ = problems
+    qp = qps["M"]
+    assert qp.m_in == 1
+    r = solve_qp(qp, "lemke")
+    assert kkt_residuals(qp, r.x, r.y, r.z, r.w).max <= 1e-12
+
+
+def test_lemke_reports_ray_termination_on_infeasible_qp():
+    # x >= 0 and x1 + x2 = -1: no feasible point.
+    qp = QuadraticProgram(np.eye(2), np.zeros(2), [[1.0, 1.0]], [-1.0], np.zeros((0, 2)),
+                          [], [0.0, 0.0])
+    r = solve_qp(qp, "lemke")
+    assert not r.success
+    assert r.x is None
+    assert "ray" in r.status
+
+
+def test_lemke_nonzero_lower_bounds_and_semidefinite_hessian():
+    # min 1/2 x1^2 - x2  s.t.  x1 + x2 <= 3,  x >= (1, -2): x = (1, 2), z = 1, w = (2, 0).
+    qp = QuadraticProgram([[1.0, 0.0], [0.0, 0.0]], [0.0, -1.0], np.zeros((0, 2)), [],
+                          [[1.0, 1.0]], [3.0], [1.0, -2.0])
+    r = solve_qp(qp, "lemke")
+    assert r.success
+    np.testing.assert_allclose(r.x, [1.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(r.z, [1.0], atol=1e-12)
+    np.testing.assert_allclose(r.w, [2.0, 0.0], atol=1e-12)
+
+
+def test_unknown_solver_lists_installed():
+    qp = TINY
+    with pytest.raises(SolverNotAvailableError) as info:
+        solve_qp(qp, "no-such-solver")
+    message = str(info.value)
+    assert "no-such-solver" in message
+    for name in ("lemke", *available_solvers()[:3]):
+        assert name in message
+
+
+def test_available_solvers_imports_no_backend():
+    code = ("import footqp.solvers as s, sys; s.available_solvers(); "
+            "print(any(m in sys.modules for m in ['cvxpy','clarabel','osqp','qpsolvers']))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=60)
+    assert out.stdout.strip() == "False", out.stdout + out.stderr
