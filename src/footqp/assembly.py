@@ -7,6 +7,7 @@ the paper's non-dimensional units (forces / W, lengths / L, moments / W L).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -93,6 +94,13 @@ class AssembledFoot:
     @property
     def heel_down(self) -> bool:
         return self.case.heel_down
+
+    @cached_property
+    def contact_problem(self):
+        """The contact QP (:func:`footqp.formulation.contact_qp`, checked), built once."""
+        from .formulation import contact_qp
+
+        return contact_qp(self)
 
     @property
     def pretension(self) -> np.ndarray:

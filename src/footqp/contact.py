@@ -9,7 +9,6 @@ import numpy as np
 
 from .assembly import AssembledFoot, assemble
 from .errors import SolverError
-from .formulation import contact_qp
 from .loadcase import LoadCase
 from .parameters import FootParameters
 from .problem import kkt_residuals
@@ -76,7 +75,7 @@ def solve(
         if case is None:
             raise ValueError("a load case is required with a parameter set")
         assembled = assemble(foot, case)
-    qp = contact_qp(assembled)
+    qp = assembled.contact_problem
 
     if fallback is True:
         chain = [solver, "active-set", "lemke"]

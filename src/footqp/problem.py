@@ -18,6 +18,7 @@ A backend (``footqp.solvers``) sees only this module.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -71,6 +72,34 @@ class QuadraticProgram:
     @property
     def n(self) -> int:
         return self.q.shape[0]
+
+    @cached_property
+    def kkt_matrix(self) -> np.ndarray:
+        """``[[P, A', G'], [A, 0, 0], [G, 0, 0]]`` (read-only, built once)."""
+        n, me, mi = self.n, self.m_eq, self.m_in
+        K = np.zeros((n + me + mi, n + me + mi))
+        K[:n, :n] = self.P
+        K[:n, n : n + me] = self.A.T
+        K[n : n + me, :n] = self.A
+        K[:n, n + me :] = self.G.T
+        K[n + me :, :n] = self.G
+        K.setflags(write=False)
+        return K
+
+    @cached_property
+    def shifted_rhs(self) -> np.ndarray:
+        """``[-(q + P lb); b - A lb; h - G lb]``: the KKT right-hand side in ``x - lb``."""
+        out = np.concatenate(
+            [-(self.q + self.P @ self.lb), self.b - self.A @ self.lb, self.h - self.G @ self.lb]
+        )
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def data_scale(self) -> float:
+        """``max(1, |q|, |b|, |h|, |lb|)``: the scale of sign tolerances."""
+        return max(1.0, *(float(np.abs(a).max(initial=0.0)) for a in (self.q, self.b, self.h,
+                                                                     self.lb)))
 
     @property
     def m_eq(self) -> int:

@@ -118,9 +118,13 @@ def _registry() -> dict[str, SolverInfo]:
     return reg
 
 
+#: The registry (constant data, built once at import).
+_REGISTRY: dict[str, SolverInfo] = _registry()
+
+
 def list_solvers() -> list[SolverInfo]:
     """Every registered backend, installed or not."""
-    return list(_registry().values())
+    return list(_REGISTRY.values())
 
 
 def available_solvers() -> list[str]:
@@ -130,7 +134,7 @@ def available_solvers() -> list[str]:
 
 def get_solver_info(name: str) -> SolverInfo:
     """Registry entry of ``name``; a clear error for unknown or missing ones."""
-    reg = _registry()
+    reg = _REGISTRY
     if name not in reg:
         raise SolverNotAvailableError(
             f"unknown solver {name!r}; installed solvers: {', '.join(available_solvers())}"

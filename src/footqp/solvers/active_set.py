@@ -32,42 +32,26 @@ ActiveSet = tuple[np.ndarray, np.ndarray]  # (bounds mask (n,), inequality mask 
 def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray):
     """Exact KKT point with ``x_i = lb_i`` on ``bounds`` and ``G_j x = h_j`` on ``ineq``.
 
-    Returns ``(x, y, z, w)`` in :mod:`footqp.problem`'s convention (``w`` and ``z``
-    zero off the set).  Raises ``numpy.linalg.LinAlgError`` if the system is
-    singular.
+    The KKT matrix keeps its full size: an active bound's (inactive
+    inequality's) row and column are replaced by the identity, fixing
+    ``x_i - lb_i = 0`` (``z_j = 0``).  Returns ``(x, y, z, w)`` in
+    :mod:`footqp.problem`'s convention (``w`` and ``z`` zero off the set).
+    Raises ``numpy.linalg.LinAlgError`` if the system is singular.
     """
-    free = ~bounds
-    Gi = qp.G[ineq]
-    nf, me, mi = int(free.sum()), qp.m_eq, Gi.shape[0]
-    lbB = qp.lb[bounds]
-    K = np.zeros((nf + me + mi, nf + me + mi))
-    K[:nf, :nf] = qp.P[np.ix_(free, free)]
-    K[:nf, nf : nf + me] = qp.A[:, free].T
-    K[:nf, nf + me :] = Gi[:, free].T
-    K[nf : nf + me, :nf] = qp.A[:, free]
-    K[nf + me :, :nf] = Gi[:, free]
-    rhs = np.concatenate(
-        [
-            -qp.q[free] - qp.P[np.ix_(free, bounds)] @ lbB,
-            qp.b - qp.A[:, bounds] @ lbB,
-            qp.h[ineq] - Gi[:, bounds] @ lbB,
-        ]
-    )
-    sol = np.linalg.solve(K, rhs)
-    x = np.array(qp.lb, dtype=float)
-    x[free] = sol[:nf]
-    y = sol[nf : nf + me]
-    z = np.zeros(qp.m_in)
-    z[ineq] = sol[nf + me :]
-    grad = qp.P @ x + qp.q + qp.A.T @ y + qp.G.T @ z
-    w = np.where(bounds, grad, 0.0)
+    n, me = qp.n, qp.m_eq
+    keep = np.concatenate([~bounds, np.ones(me, bool), ineq])
+    K = np.where(keep[:, None] & keep[None, :], qp.kkt_matrix, 0.0)
+    K[~keep, ~keep] = 1.0
+    sol = np.linalg.solve(K, np.where(keep, qp.shifted_rhs, 0.0))
+    x = qp.lb + sol[:n]
+    y = sol[n : n + me]
+    z = sol[n + me :]
+    w = np.where(bounds, qp.kkt_matrix[:n] @ sol + qp.P @ qp.lb + qp.q, 0.0)
     return x, y, z, w
 
 
 def _tolerance(qp: QuadraticProgram) -> float:
-    scale = max(1.0, float(np.abs(qp.q).max(initial=0.0)), float(np.abs(qp.b).max(initial=0.0)),
-                float(np.abs(qp.h).max(initial=0.0)), float(np.abs(qp.lb).max(initial=0.0)))
-    return 1e-13 * scale
+    return 1e-13 * qp.data_scale
 
 
 def solve_active_set(

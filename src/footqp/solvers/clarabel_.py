@@ -25,6 +25,17 @@ __all__ = ["solve"]
 NAME = "clarabel"
 
 
+def _dense_csc(M: np.ndarray, sparse):
+    """``M`` as a CSC matrix with every entry stored (no sparsity search: these
+    problems are small and dense, and building the pattern costs more than it saves)."""
+    m, k = M.shape
+    return sparse.csc_array(
+        (np.asfortranarray(M).ravel(order="F"), np.tile(np.arange(m), k),
+         np.arange(0, m * k + 1, m)),
+        shape=(m, k),
+    )
+
+
 def solve(
     qp: QuadraticProgram,
     *,
@@ -45,8 +56,8 @@ def solve(
 
     t0 = time.perf_counter()
     n, me, mi = qp.n, qp.m_eq, qp.m_in
-    P = sparse.csc_matrix(np.triu(qp.P))
-    Ac = sparse.csc_matrix(np.vstack([qp.A, qp.G, -np.eye(n)]))
+    P = _dense_csc(np.triu(qp.P), sparse)
+    Ac = _dense_csc(np.vstack([qp.A, qp.G, -np.eye(n)]), sparse)
     bc = np.concatenate([qp.b, qp.h, -qp.lb])
     cones = []
     if me:

@@ -13,7 +13,8 @@ them instead the equilibrated problem
 
 with ``x = D x~``.  By default (``method="hessian"``) ``D`` comes from Ruiz
 equilibration of ``P`` alone (every row and column of ``D P D`` brought to unit
-infinity norm, 25 sweeps), and ``E``, ``F`` then bring every row of ``A D`` and
+infinity norm; for a positive semidefinite ``P`` that is the Jacobi scaling
+``1/sqrt(diag P)``, reached in one step), and ``E``, ``F`` then bring every row of ``A D`` and
 ``G D`` to unit infinity norm.  ``method="kkt"`` is OSQP's choice instead: Ruiz
 equilibration of the whole KKT matrix ``[[P, A', G'], [A, 0, 0], [G, 0, 0]]``.
 On the foot that is the worse choice: the equality row of ones dominates the
@@ -72,8 +73,15 @@ def scale_qp(
     P, A, G = np.array(qp.P), np.array(qp.A), np.array(qp.G)
     D, E, F = np.ones(n), np.ones(me), np.ones(mi)
     if method == "hessian":
+        # For a positive semidefinite P the Jacobi scaling 1/sqrt(diag P) is already
+        # a fixed point of Ruiz's iteration (|P_ij| <= sqrt(P_ii P_jj): unit diagonal,
+        # off-diagonals <= 1), so the sweeps below only run for other matrices.
+        diag = np.diag(P)
+        D = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
         for _ in range(iterations):
             col = np.max(np.abs(D[:, None] * P * D[None, :]), axis=0)
+            if np.all(np.abs(col - 1.0) <= 1e-12) or not np.any(col):
+                break
             D = D / np.sqrt(np.where(col > 0, col, 1.0))
         D = np.clip(D, 1e-4, 1e4)
         if me:
