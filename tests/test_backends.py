@@ -89,7 +89,9 @@ def test_backend_matches_lemke(name, problems):
     if name in EXACT:
         x_tol, kkt_tol = 1e-10, 1e-9
     else:
-        x_tol, kkt_tol = X_TOL_ITERATIVE.get(name, 1e-6), 1e-6
+        x_tol = X_TOL_ITERATIVE.get(name, 1e-6)
+        # the natural complementarity residual min(x, w) is of the size of the error in x
+        kkt_tol = max(1e-6, x_tol)
     for key, qp in qps.items():
         r = _solve(qp, name)
         assert r.success, (name, key, r.status)

@@ -366,6 +366,77 @@ def _cmd_solvers(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ------------------------------------------------------------------- sweep
+@command
+def _register_sweep(sub) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="solve a grid or a table of load cases (CSV/Parquet out)",
+        description="Solve many load cases exactly (vectorised, certified) and write one "
+        "row per case: the inputs, then R1..R5, T1..T5, M, R0, gap1..gap5, slack1..slack5, "
+        "status.  Grid specs are START:STOP:STEP (inclusive), a comma list or a number, "
+        "e.g. --beta-deg -5:5:0.1 --heel-height-cm 0:12:0.5.",
+    )
+    p.add_argument("--cases", metavar="FILE", help="a CSV or Parquet table of load cases "
+                   "(columns named like these flags) instead of a grid")
+    for flag, help_ in (
+        ("--heel-height-cm", "heel heights (cm)"),
+        ("--beta-deg", "floor tilts (deg)"),
+        ("--alpha-deg", "joint constants (deg per W L)"),
+        ("--heel-load", "heel shares (heel down)"),
+        ("--moment", "talus moments in W L (heel down)"),
+        ("--metatarsals", "flexible, rigid or both: flexible,rigid"),
+        ("--kinematics", "paper, exact or paper,exact"),
+        ("--metatarsal-model", "printed, section or printed,section"),
+    ):
+        p.add_argument(flag, metavar="SPEC", help=help_)
+    p.add_argument("--params", default="salathe1986", metavar="FILE|NAME",
+                   help="parameter set name or TOML file (default: salathe1986)")
+    p.add_argument("--out", metavar="FILE", help="output .csv or .parquet (default: CSV on "
+                   "stdout)")
+    p.add_argument("--format", choices=("csv", "parquet"), help="override the output format")
+    p.add_argument("--chunk-size", type=int, default=8192, metavar="N",
+                   help="rows per vectorised block (bounds memory)")
+    p.add_argument("--plot", metavar="FILE.png", help="plot load share against the swept "
+                   "variable")
+    p.add_argument("--plot-x", metavar="COLUMN", help="x axis of --plot (default: the first "
+                   "swept column)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask scheduler")
+    p.add_argument("--workers", type=int, metavar="N", help="run on a local Dask cluster "
+                   "of N worker processes")
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
+                     help="always show the progress bar (default: on a terminal)")
+    bar.add_argument("--no-progress", dest="progress", action="store_false")
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .parameters import load_parameters
+    from .sweep import grid_table, read_cases_table, run_sweep
+
+    params = load_parameters(args.params)
+    grid_flags = ("heel_height_cm", "beta_deg", "alpha_deg", "heel_load", "moment",
+                  "metatarsals", "kinematics", "metatarsal_model")
+    if args.cases:
+        given = [f for f in grid_flags if getattr(args, f) is not None]
+        if given:
+            print("footqp: error: --cases takes the load cases from the table; do not also "
+                  f"give {', '.join('--' + g.replace('_', '-') for g in given)}",
+                  file=sys.stderr)
+            return EXIT_ERROR
+        columns = read_cases_table(args.cases, params)
+    else:
+        columns = grid_table(**{f: getattr(args, f) for f in grid_flags})
+    summary = run_sweep(
+        params, columns, out=args.out, fmt=args.format, chunk_size=args.chunk_size,
+        progress=args.progress, plot=args.plot, plot_x=args.plot_x,
+        scheduler=args.scheduler, workers=args.workers,
+    )
+    print(summary, file=sys.stderr)
+    return EXIT_OK
+
+
 # -------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
@@ -384,9 +455,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _join_negative_values(argv: Sequence[str]) -> list[str]:
+    """``--beta-deg -5:5:0.1`` -> ``--beta-deg=-5:5:0.1``.
+
+    argparse takes a token starting with ``-`` for an option unless it is a plain
+    negative number, so grid specs such as ``-5:5:0.1`` or ``-1,0,1`` are joined
+    to their flag first.
+    """
+    out: list[str] = []
+    it = iter(argv)
+    for token in it:
+        out.append(token)
+        if token.startswith("--") and "=" not in token:
+            nxt = next(it, None)
+            if nxt is None:
+                break
+            if len(nxt) > 1 and nxt[0] == "-" and (nxt[1].isdigit() or nxt[1] == "."):
+                out[-1] = f"{token}={nxt}"
+            else:
+                out.append(nxt)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``footqp``; returns the exit code."""
     parser = build_parser()
+    argv = _join_negative_values(sys.argv[1:] if argv is None else list(argv))
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version or a usage error

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .assembly import AssembledFoot, assemble
-from .errors import SolverError
+from .errors import SolverError, SolverNotAvailableError
 from .loadcase import LoadCase
 from .parameters import FootParameters
 from .problem import kkt_residuals
@@ -93,7 +93,13 @@ def solve(
     failures = []
     for name in chain:
         t0 = time.perf_counter()
-        result = solve_qp(qp, name, accuracy=accuracy, scale=scale)
+        try:
+            result = solve_qp(qp, name, accuracy=accuracy, scale=scale)
+        except SolverNotAvailableError:
+            raise  # a wrong or missing solver name is the caller's to fix
+        except Exception as exc:  # a backend package that raises: a failure like any other
+            failures.append(f"{name}: raised {type(exc).__name__}: {exc}")
+            continue
         wall = time.perf_counter() - t0
         if not result.success or result.x is None or not np.all(np.isfinite(result.x)):
             failures.append(f"{name}: {result.status}")

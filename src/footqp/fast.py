@@ -89,6 +89,8 @@ class PreparedFoot:
         bounds, ineq, code = self._bounds, self._ineq, self._code
         for _ in range(self.max_iter):
             mapping, keep = self._entry(code, bounds, ineq)
+            if mapping is None:  # dependent active constraints: the general method
+                return self._solve_general(q, b, h, bounds, ineq)
             out = (rhs_full * keep) @ mapping
             x = out[:n]
             grad = out[s:] + q
@@ -106,13 +108,26 @@ class PreparedFoot:
         else:
             raise SolverError("active-set (fast)", f"no settled active set in {self.max_iter}")
         self._bounds, self._ineq, self._code = bounds, ineq, code
+        x = np.maximum(x, 0.0)  # weakly active variables a rounding error below 0
         w = np.where(bounds, grad, 0.0)
         # KKT certificate of the unscaled problem (footqp.problem.kkt_residuals,
         # inlined): feasibility, stationarity, signs, complementarity
-        parts = [np.abs(self._A @ x - b), -x, np.abs(grad - w), -w, np.abs(w * x)]
+        parts = [np.abs(self._A @ x - b), np.abs(grad - w), -w, np.abs(np.minimum(w, x))]
         if self.mi:
-            parts += [-slack, -z, np.abs(z * slack)]
+            parts += [-slack, -z, np.abs(np.minimum(z, slack))]
         res = float(np.concatenate(parts).max())
+        if not res <= self.tolerance:
+            raise SolverError("active-set (fast)", f"KKT residual {res:.1e} > {self.tolerance}")
+        return x, res
+
+    def _solve_general(self, q, b, h, bounds, ineq) -> tuple[np.ndarray, float]:
+        from .problem import QuadraticProgram
+        from .solvers.active_set import solve_active_set
+
+        qp = self.qp
+        sub = QuadraticProgram(P=qp.P, q=q, A=qp.A, b=b, G=qp.G, h=h, lb=qp.lb)
+        x, y, z, w, (nb, ni), _, _ = solve_active_set(sub, (bounds, ineq))
+        res = kkt_residuals(sub, x, y, z, w).max
         if not res <= self.tolerance:
             raise SolverError("active-set (fast)", f"KKT residual {res:.1e} > {self.tolerance}")
         return x, res

@@ -129,8 +129,8 @@ class QuadraticProgram:
         Shift ``x = lb + xi``; the free multiplier of each equality is split into
         ``y+ - y-`` and each equality into two inequalities; every inequality is
         complementary to its multiplier.  With ``P`` positive semidefinite the
-        matrix ``M = [[P, C^T], [-C, 0]]`` (``C`` the stacked ``-A; A; -G``
-        constraint rows) has ``z'Mz = xi'P xi >= 0``: Lemke's method
+        matrix ``M = [[P, -C^T], [C, 0]]`` (``C`` the stacked ``A; -A; -G``
+        constraint rows, ``C xi + d >= 0``) has ``z'Mz = xi'P xi >= 0``: Lemke's method
         processes it (copositive-plus).  Unknown order: ``[xi, y+, y-, z]``.
         """
         n = self.n
@@ -185,7 +185,10 @@ class KKTResiduals:
     dual
         ``max(|Px + q + A'y + G'z - w|, (-z)+, (-w)+)``.
     complementarity
-        ``max(|z_i (h - Gx)_i|, |w_i (x - lb)_i|)``.
+        ``max(|min(z_i, (h - Gx)_i)|, |min(w_i, (x - lb)_i)|)``: the natural
+        residual, zero exactly when each pair has one member zero and neither is
+        negative.  (The product ``|w_i (x - lb)_i|`` would let a point with a
+        small multiplier sit far from its bound.)
     """
 
     primal: float
@@ -218,7 +221,7 @@ def kkt_residuals(
         np.maximum(-w, 0.0).max(),
     )
     comp = max(
-        np.abs(z * slack_in).max() if qp.m_in else 0.0,
-        np.abs(w * gap).max(),
+        np.abs(np.minimum(z, slack_in)).max() if qp.m_in else 0.0,
+        np.abs(np.minimum(w, gap)).max(),
     )
     return KKTResiduals(float(primal), float(dual), float(comp))

@@ -36,13 +36,25 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     inequality's) row and column are replaced by the identity, fixing
     ``x_i - lb_i = 0`` (``z_j = 0``).  Returns ``(x, y, z, w)`` in
     :mod:`footqp.problem`'s convention (``w`` and ``z`` zero off the set).
-    Raises ``numpy.linalg.LinAlgError`` if the system is singular.
+    A singular but consistent system (dependent active constraints) is solved
+    in the least-squares sense; an inconsistent one raises
+    ``numpy.linalg.LinAlgError``.
     """
     n, me = qp.n, qp.m_eq
     keep = np.concatenate([~bounds, np.ones(me, bool), ineq])
     K = np.where(keep[:, None] & keep[None, :], qp.kkt_matrix, 0.0)
     K[~keep, ~keep] = 1.0
-    sol = np.linalg.solve(K, np.where(keep, qp.shifted_rhs, 0.0))
+    rhs = np.where(keep, qp.shifted_rhs, 0.0)
+    try:
+        sol = np.linalg.solve(K, rhs)
+    except np.linalg.LinAlgError:
+        # Dependent active constraints (LICQ fails, e.g. all load on one head with
+        # the heel unloaded): if the system is consistent, x is still unique and the
+        # multipliers are not; take the minimum-norm ones.  An inconsistent system
+        # means the guessed set cannot hold.
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        if not np.abs(K @ sol - rhs).max() <= 1e-10 * max(1.0, np.abs(rhs).max()):
+            raise np.linalg.LinAlgError("the active set gives an inconsistent KKT system")
     x = qp.lb + sol[:n]
     y = sol[n : n + me]
     z = sol[n + me :]
@@ -88,7 +100,9 @@ def solve_active_set(
         new_bounds = np.where(bounds, w > tol, x - qp.lb < -tol)
         new_ineq = np.where(ineq, z > tol, slack < -tol)
         if np.array_equal(new_bounds, bounds) and np.array_equal(new_ineq, ineq):
-            return x, y, z, w, (bounds, ineq), it, "active-set"
+            # free variables may sit a rounding error below their bound (weakly
+            # active: x_i = lb_i with w_i = 0); put them on it
+            return np.maximum(x, qp.lb), y, z, w, (bounds, ineq), it, "active-set"
         bounds, ineq = new_bounds, new_ineq
     # Finite fallback: Lemke's pivoting, then the exact solve on its active set.
     from . import lemke
@@ -98,8 +112,12 @@ def solve_active_set(
         raise np.linalg.LinAlgError(f"active-set and Lemke both failed ({res.status})")
     bounds = res.w > (res.x - qp.lb)
     ineq = res.z > (qp.h - qp.G @ res.x)
-    x, y, z, w = kkt_on_active_set(qp, bounds, ineq)
-    return x, y, z, w, (bounds, ineq), max_iter + (res.iterations or 0), "lemke-fallback"
+    try:
+        x, y, z, w = kkt_on_active_set(qp, bounds, ineq)
+    except np.linalg.LinAlgError:  # keep Lemke's own (exact up to pivoting) answer
+        x, y, z, w = res.x, res.y, res.z, np.where(bounds, res.w, 0.0)
+    return (np.maximum(x, qp.lb), y, z, w, (bounds, ineq), max_iter + (res.iterations or 0),
+            "lemke-fallback")
 
 
 def solve(

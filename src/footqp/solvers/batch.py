@@ -87,19 +87,24 @@ class SharedKKT:
         """Integer code of each active set (bit i: bound i; bit n + j: inequality j)."""
         return np.concatenate([bounds, ineq], axis=-1) @ self._weights
 
-    def inverse(self, code: int, bounds: np.ndarray, ineq: np.ndarray) -> np.ndarray:
+    def inverse(self, code: int, bounds: np.ndarray, ineq: np.ndarray) -> np.ndarray | None:
         """``(s, s + n)`` map of one active set: ``rhs @ map = [solution, P x + A'y + G'z]``.
 
         The first ``s`` columns are the transposed masked KKT inverse; the last
         ``n`` give the gradient in the same product (computed once per set).
+        ``None`` when that KKT matrix is singular.
         """
-        inv = self._cache.get(code)
-        if inv is None:
-            K, _ = _masked_kkt(self.P, self.A, self.G, bounds, ineq)
+        if code in self._cache:
+            return self._cache[code]
+        K, _ = _masked_kkt(self.P, self.A, self.G, bounds, ineq)
+        try:
             Kinv = np.linalg.inv(K)
-            rows = np.hstack([self.P, self.A.T, self.G.T])  # gradient = rows @ solution
-            inv = np.ascontiguousarray(np.hstack([Kinv.T, (rows @ Kinv).T]))
-            self._cache[code] = inv
+        except np.linalg.LinAlgError:  # dependent active constraints: single-QP method
+            self._cache[code] = None
+            return None
+        rows = np.hstack([self.P, self.A.T, self.G.T])  # gradient = rows @ solution
+        inv = np.ascontiguousarray(np.hstack([Kinv.T, (rows @ Kinv).T]))
+        self._cache[code] = inv
         return inv
 
     def __len__(self) -> int:
@@ -152,8 +157,10 @@ def solve_batch(
     is_shared = P.ndim == 2 and A.ndim == 2 and G.ndim == 2
     if is_shared and shared is None:
         shared = SharedKKT(P, A, G)
-    tol = 1e-13 * max(1.0, float(np.abs(q).max(initial=0)), float(np.abs(b).max(initial=0)),
-                      float(np.abs(h).max(initial=0)))
+    # sign tolerance per QP (so an answer does not depend on its batch-mates)
+    tol_all = 1e-13 * np.maximum(
+        1.0, np.abs(np.concatenate([q, b, h], axis=1)).max(axis=1, initial=0.0)
+    )[:, None]
     bounds = np.zeros((N, n), bool) if bounds0 is None else np.array(bounds0, bool)
     ineq = np.zeros((N, mi), bool) if ineq0 is None else np.array(ineq0, bool)
     x = np.zeros((N, n))
@@ -180,7 +187,10 @@ def solve_batch(
             for a, e in zip(starts, ends, strict=True):
                 f = order[a]
                 m = shared.inverse(int(sorted_codes[a]), bp[f], ip[f])
-                np.matmul(rhs_sorted[a:e], m, out=out_sorted[a:e])
+                if m is None:
+                    out_sorted[a:e] = np.nan  # -> single-QP method below
+                else:
+                    np.matmul(rhs_sorted[a:e], m, out=out_sorted[a:e])
             out = np.empty_like(out_sorted)
             out[order] = out_sorted
             sol = out[:, : rhs.shape[1]]
@@ -214,6 +224,7 @@ def solve_batch(
         Gp = G[pending] if G.ndim == 3 else G
         grad = grad_shared if is_shared else _grad(Pp, Ap, Gp, xs, ys, zs, q[pending])
         slack = h[pending] - _matvec(Gp, xs) if mi else np.zeros((len(pending), 0))
+        tol = tol_all[pending]
         nb = np.where(bp, grad > tol, xs < -tol)
         ni = np.where(ip, zs > tol, slack < -tol)
         finite = np.isfinite(sol).all(axis=1)
@@ -239,6 +250,7 @@ def solve_batch(
             iterations[k] += it
             fallback[k] = True
 
+    x = np.maximum(x, 0.0)  # weakly active variables a rounding error below 0
     grad = _grad(P, A, G, x, y, z, q)
     w = np.where(bounds, grad, 0.0)
     residual = _residuals(A, G, b, h, x, y, z, w, grad)
@@ -277,8 +289,8 @@ def _residuals(A, G, b, h, x, y, z, w, grad):
             np.abs(grad - w),  # stationarity
             -w,
             -z,  # dual signs
-            np.abs(w * x),
-            np.abs(z * slack),  # complementarity
+            np.abs(np.minimum(w, x)),
+            np.abs(np.minimum(z, slack)),  # complementarity (natural residual)
         ],
         axis=1,
     )
