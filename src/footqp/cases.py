@@ -14,6 +14,7 @@ from importlib import resources
 
 import numpy as np
 
+from .errors import LoadCaseError
 from .loadcase import LoadCase
 
 if sys.version_info >= (3, 11):
@@ -83,7 +84,7 @@ def paper_case(
     All have ``R_0 = 0`` (heel down cases) and one ``alpha`` for every joint.
     """
     if number not in _TABLE:
-        raise ValueError(f"the paper has cases 1..28, not {number!r}")
+        raise LoadCaseError("case", number, "the paper has cases 1..28")
     h, mets, alpha, beta = _TABLE[number]
     return LoadCase(
         heel_height_cm=h,

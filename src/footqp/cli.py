@@ -168,10 +168,7 @@ def _register_reproduce(sub) -> None:
         "bilateral method and compare with the published T_1..T_5 and M; show the "
         "compliance matrices of cases 1 and 2 beside the printed ones.",
     )
-    p.add_argument(
-        "--params", default="salathe1986", metavar="FILE|NAME",
-        help="parameter set name or TOML file (default: salathe1986)",
-    )
+    _add_params(p)
     p.add_argument(
         "--kinematics", choices=("paper", "exact"), default="paper",
         help="'paper' reproduces Table 1; 'exact' keeps the sin(theta) terms of eqs. 3, 5",
@@ -255,9 +252,13 @@ def _register_solve(sub) -> None:
     p.set_defaults(func=_cmd_solve)
 
 
-def _add_params_and_solver(p) -> None:
+def _add_params(p) -> None:
     p.add_argument("--params", default="salathe1986", metavar="FILE|NAME",
                    help="parameter set name or TOML file (default: salathe1986)")
+
+
+def _add_params_and_solver(p) -> None:
+    _add_params(p)
     p.add_argument("--solver", default="clarabel", metavar="NAME",
                    help="backend (see `footqp solvers`; default clarabel)")
     p.add_argument("--accuracy", default="default",
@@ -390,8 +391,7 @@ def _register_sweep(sub) -> None:
         ("--metatarsal-model", "printed, section or printed,section"),
     ):
         p.add_argument(flag, metavar="SPEC", help=help_)
-    p.add_argument("--params", default="salathe1986", metavar="FILE|NAME",
-                   help="parameter set name or TOML file (default: salathe1986)")
+    _add_params(p)
     p.add_argument("--out", metavar="FILE", help="output .csv or .parquet (default: CSV on "
                    "stdout)")
     p.add_argument("--format", choices=("csv", "parquet"), help="override the output format")
