@@ -126,7 +126,7 @@ class PreparedFoot:
 
         qp = self.qp
         sub = QuadraticProgram(P=qp.P, q=q, A=qp.A, b=b, G=qp.G, h=h, lb=qp.lb)
-        x, y, z, w, (nb, ni), _, _ = solve_active_set(sub, (bounds, ineq))
+        x, y, z, w, _, _, _ = solve_active_set(sub, (bounds, ineq))
         res = kkt_residuals(sub, x, y, z, w).max
         if not res <= self.tolerance:
             raise SolverError("active-set (fast)", f"KKT residual {res:.1e} > {self.tolerance}")

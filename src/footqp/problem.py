@@ -74,6 +74,15 @@ class QuadraticProgram:
         return self.q.shape[0]
 
     @cached_property
+    def memo(self) -> dict:
+        """Derived data memoized per problem (its scaled form, a backend's matrices).
+
+        The problem is immutable, so what is derived from it never goes stale;
+        repeated solves of one problem then skip rebuilding it.
+        """
+        return {}
+
+    @cached_property
     def kkt_matrix(self) -> np.ndarray:
         """``[[P, A', G'], [A, 0, 0], [G, 0, 0]]`` (read-only, built once)."""
         n, me, mi = self.n, self.m_eq, self.m_in

@@ -47,14 +47,16 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     rhs = np.where(keep, qp.shifted_rhs, 0.0)
     try:
         sol = np.linalg.solve(K, rhs)
-    except np.linalg.LinAlgError:
+    except np.linalg.LinAlgError as exc:
         # Dependent active constraints (LICQ fails, e.g. all load on one head with
         # the heel unloaded): if the system is consistent, x is still unique and the
         # multipliers are not; take the minimum-norm ones.  An inconsistent system
         # means the guessed set cannot hold.
         sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
         if not np.abs(K @ sol - rhs).max() <= 1e-10 * max(1.0, np.abs(rhs).max()):
-            raise np.linalg.LinAlgError("the active set gives an inconsistent KKT system")
+            raise np.linalg.LinAlgError(
+                "the active set gives an inconsistent KKT system"
+            ) from exc
     x = qp.lb + sol[:n]
     y = sol[n : n + me]
     z = sol[n + me :]

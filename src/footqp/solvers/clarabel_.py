@@ -56,9 +56,14 @@ def solve(
 
     t0 = time.perf_counter()
     n, me, mi = qp.n, qp.m_eq, qp.m_in
-    P = _dense_csc(np.triu(qp.P), sparse)
-    Ac = _dense_csc(np.vstack([qp.A, qp.G, -np.eye(n)]), sparse)
-    bc = np.concatenate([qp.b, qp.h, -qp.lb])
+    if "clarabel" not in qp.memo:
+        qp.memo["clarabel"] = (
+            _dense_csc(np.triu(qp.P), sparse),
+            _dense_csc(np.vstack([qp.A, qp.G, -np.eye(n)]), sparse),
+            np.concatenate([qp.b, qp.h, -qp.lb]),
+            np.array(qp.q),
+        )
+    P, Ac, bc, qc = qp.memo["clarabel"]
     cones = []
     if me:
         cones.append(clarabel.ZeroConeT(me))
@@ -73,7 +78,7 @@ def solve(
         if not hasattr(settings, key):
             raise ValueError(f"unknown Clarabel setting {key!r}")
         setattr(settings, key, value)
-    solver = clarabel.DefaultSolver(P, np.array(qp.q), Ac, bc, cones, settings)
+    solver = clarabel.DefaultSolver(P, qc, Ac, bc, cones, settings)
     t1 = time.perf_counter()
     sol = solver.solve()
     t2 = time.perf_counter()

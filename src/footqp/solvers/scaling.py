@@ -69,6 +69,13 @@ def scale_qp(
     """
     if method not in ("hessian", "kkt"):
         raise ValueError(f"method must be 'hessian' or 'kkt', got {method!r}")
+    key = ("scale_qp", iterations, method)
+    if key not in qp.memo:
+        qp.memo[key] = _scale_qp(qp, iterations, method)
+    return qp.memo[key]
+
+
+def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
     n, me, mi = qp.n, qp.m_eq, qp.m_in
     P, A, G = np.array(qp.P), np.array(qp.A), np.array(qp.G)
     D, E, F = np.ones(n), np.ones(me), np.ones(mi)
