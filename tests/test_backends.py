@@ -3,7 +3,7 @@
 * exact backends (registry ``exact=True``): x to 1e-10 and KKT residuals (with the
   backend's own multipliers, in footqp's sign convention) below 1e-9;
 * iterative backends, on the scaled problem at accuracy ``"high"``: x to 1e-6
-  (PIQP: 5e-6, see ``X_TOL_ITERATIVE``) and KKT residuals below 1e-6;
+  (interior point: 1e-5, see ``X_TOL_ITERATIVE``) and KKT residuals below 1e-6;
 * Lemke itself against qpsolvers' daqp, and on all 28 paper cases (both
   kinematics) and a moment-prescribed QP (one inequality row) to ~1e-12;
 * multipliers against hand-computed values on a tiny QP (equality, inequality and
@@ -36,10 +36,16 @@ CASES = (1, 3, 4, 17, 24, 27)
 EXACT = {s.name for s in list_solvers() if s.exact}
 
 #: Iterative backends that cannot meet 1e-6 at accuracy "high" and the bound they do
-#: meet.  PIQP (interior point) stops with complementarity x_i w_i ~ 1e-10; case 3
-#: has weakly active bounds (T4 = T5 = 0 with w ~ 1.5e-4 and 4.9e-5), so x is off by
-#: ~ 1e-10 / 4.9e-5 ~ 2e-6 there (measured 2.2e-6; the other cases ~1e-8).
-X_TOL_ITERATIVE = {"qpsolvers:piqp": 5e-6, "cvxpy:piqp": 5e-6}
+#: meet.  Interior-point methods (PIQP, Clarabel) stop with complementarity
+#: x_i w_i ~ 1e-10; case 3 has weakly active bounds (T4 = T5 = 0 with w ~ 1.5e-4 and
+#: 4.9e-5), so x is off by ~ 1e-10 / 4.9e-5 ~ 2e-6 there (measured 3.7e-6 Clarabel,
+#: 6.1e-6 PIQP with footqp's scaling; the other cases ~1e-8).  The polished answers
+#: (tests/test_contact.py) are exact.
+X_TOL_ITERATIVE = {
+    name: 1e-5
+    for name in ("qpsolvers:piqp", "cvxpy:piqp", "clarabel", "cvxpy:clarabel",
+                 "qpsolvers:clarabel")
+}
 
 
 def _backends() -> list[str]:

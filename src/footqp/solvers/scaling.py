@@ -14,9 +14,10 @@ them instead the equilibrated problem
 with ``x = D x~``.  By default (``method="hessian"``) ``D`` comes from Ruiz
 equilibration of ``P`` alone (every row and column of ``D P D`` brought to unit
 infinity norm; for a positive semidefinite ``P`` that is the Jacobi scaling
-``1/sqrt(diag P)``, reached in one step), and ``E``, ``F`` then bring every row of ``A D`` and
-``G D`` to unit infinity norm.  ``method="kkt"`` is OSQP's choice instead: Ruiz
-equilibration of the whole KKT matrix ``[[P, A', G'], [A, 0, 0], [G, 0, 0]]``.
+``1/sqrt(diag P)``, reached in one step), and ``E``, ``F`` then take every row of
+``A D`` and ``G D`` half way (``1/sqrt`` of its infinity norm) towards unit norm.
+``method="kkt"`` is OSQP's choice instead: Ruiz equilibration of the whole KKT
+matrix ``[[P, A', G'], [A, 0, 0], [G, 0, 0]]``.
 On the foot that is the worse choice: the equality row of ones dominates the
 columns of the R variables, so ``D`` leaves the R block of ``P`` at ~1e-2 while
 the T block goes to ~1, and the condition number of the scaled Hessian *grows*
@@ -91,12 +92,15 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
                 break
             D = D / np.sqrt(np.where(col > 0, col, 1.0))
         D = np.clip(D, 1e-4, 1e4)
+        # Constraint rows get half a Ruiz step (1/sqrt of their norm), not unit
+        # norm: with unit-norm rows Clarabel stalled (MaxIterations) on 3 of the
+        # 1000 population problems of footqp.testsets; with half a step on none.
         if me:
             r = np.max(np.abs(A * D[None, :]), axis=1)
-            E = 1.0 / np.where(r > 0, r, 1.0)
+            E = 1.0 / np.sqrt(np.where(r > 0, r, 1.0))
         if mi:
             r = np.max(np.abs(G * D[None, :]), axis=1)
-            F = 1.0 / np.where(r > 0, r, 1.0)
+            F = 1.0 / np.sqrt(np.where(r > 0, r, 1.0))
     for _ in range(iterations if method == "kkt" else 0):
         Ps = D[:, None] * P * D[None, :]
         As = E[:, None] * A * D[None, :]

@@ -1,0 +1,281 @@
+"""How fast is footqp on one foot, from the cached exact path to a fresh process.
+
+Measured in one run (medians over many repeats, after warm-up):
+
+(a) ``PreparedFoot(foot).solve_arrays()`` on the assembled paper case 24 (and 17) vs a
+    bare ``numpy.linalg.solve(N, s)`` of the same case's 11 x 11 bilateral system
+    (``footqp.formulation.bilateral_system``): ratio, target <= 3x;
+(b) the same QP built and solved with cvxpy + Clarabel, a new cvxpy problem each
+    time: ratio to (a), target >= 100x;
+(c) the default ``footqp.solve`` (Clarabel, scaled, polished, certified) with the
+    assembled foot passed in (assembly excluded), target <= 150 us; and with the
+    assembly included (``footqp.solve(params, case)``);
+(d) the wall time of a whole process: ``footqp solve --case 24`` (if the CLI has the
+    ``solve`` subcommand; else ``python -c`` doing the same solve) vs
+    ``python -c "import numpy"``, median of 10 runs each, and whether cvxpy,
+    qpsolvers or matplotlib got imported (``PYTHONPROFILEIMPORTTIME``).
+
+Usage::
+
+    python benchmarks/bench_fastpath.py [--repeats 101] [--runs 10]
+
+Prints a table of figures vs targets and writes ``benchmarks/results/fastpath.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import RESULTS, machine_header, md_table
+
+import footqp
+from footqp.cases import paper_case
+from footqp.fast import PreparedFoot
+from footqp.formulation import bilateral_system, contact_qp
+
+HEAVY = ("cvxpy", "qpsolvers", "matplotlib", "pandas", "clarabel", "osqp", "scipy")
+
+
+def per_call(fn, *, repeats: int, target_s: float = 0.02, warmup: int = 50) -> float:
+    """Median over ``repeats`` blocks of the mean time of one call (seconds)."""
+    for _ in range(warmup):
+        fn()
+    t0 = time.perf_counter()
+    fn()
+    one = max(time.perf_counter() - t0, 1e-7)
+    inner = max(1, int(target_s / one))
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        out.append((time.perf_counter() - t0) / inner)
+    return float(np.median(out))
+
+
+def per_call_interleaved(fns, *, repeats: int, target_s: float = 0.01,
+                         warmup: int = 50) -> tuple[list[float], list[float]]:
+    """Like :func:`per_call` for several functions, their blocks interleaved (so that a
+    change of machine load hits them alike): (medians, minima) per function."""
+    inner = []
+    for fn in fns:
+        for _ in range(warmup):
+            fn()
+        t0 = time.perf_counter()
+        fn()
+        inner.append(max(1, int(target_s / max(time.perf_counter() - t0, 1e-7))))
+    out = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(inner[k]):
+                fn()
+            out[k].append((time.perf_counter() - t0) / inner[k])
+    return [float(np.median(o)) for o in out], [float(np.min(o)) for o in out]
+
+
+def cvxpy_clarabel(qp):
+    """A fresh cvxpy problem of ``qp``, solved by Clarabel; returns x."""
+    import cvxpy as cp
+
+    x = cp.Variable(qp.n)
+    cons = [np.array(qp.A) @ x == np.array(qp.b), x >= np.array(qp.lb)]
+    if qp.m_in:
+        cons.append(np.array(qp.G) @ x <= np.array(qp.h))
+    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(x, cp.psd_wrap(np.array(qp.P)))
+                                  + np.array(qp.q) @ x), cons)
+    prob.solve(solver=cp.CLARABEL)
+    return x.value
+
+
+def has_solve_subcommand(exe: str) -> bool:
+    try:
+        out = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return any(line.split()[:1] == ["solve"] for line in out.stdout.splitlines())
+
+
+def process_times(cmd: list[str], runs: int, env=None) -> tuple[float, list[float], int]:
+    times, rc = [], 0
+    subprocess.run(cmd, capture_output=True, env=env)  # warm the file cache
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, env=env)
+        times.append(time.perf_counter() - t0)
+        rc = rc or r.returncode
+    return float(np.median(times)), times, rc
+
+
+def imported_modules(cmd: list[str]) -> set[str]:
+    """Top-level packages a process imports (``PYTHONPROFILEIMPORTTIME`` on stderr)."""
+    env = dict(os.environ, PYTHONPROFILEIMPORTTIME="1")
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    mods = set()
+    for line in r.stderr.splitlines():
+        if line.startswith("import time:") and "|" in line:
+            name = line.rsplit("|", 1)[1].strip()
+            if name and not name.startswith("imported"):
+                mods.add(name.split(".")[0])
+    return mods
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=101, help="timing blocks per figure")
+    ap.add_argument("--runs", type=int, default=10, help="processes per command in (d)")
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore")
+    t_start = time.perf_counter()
+    params = footqp.load_parameters()
+    rows = []  # (figure, value, target, verdict)
+    figs: dict[str, float] = {}
+
+    # ---------------------------------------------------------------- (a), (b)
+    for n in (24, 17):
+        case = paper_case(n)
+        foot = footqp.assemble(params, case)
+        fast = PreparedFoot(foot)
+        x, res = fast.solve_arrays()
+        N, s = bilateral_system(foot)
+        (t_fast, t_np), (m_fast, m_np) = per_call_interleaved(
+            [fast.solve_arrays, lambda N=N, s=s: np.linalg.solve(N, s)],
+            repeats=args.repeats)
+        qp = contact_qp(foot)
+        xc = cvxpy_clarabel(qp)
+        t_cvx = per_call(lambda qp=qp: cvxpy_clarabel(qp), repeats=max(5, args.repeats // 3),
+                         target_s=0.0, warmup=3)
+        figs[f"fast{n}"], figs[f"np{n}"], figs[f"cvx{n}"] = t_fast, t_np, t_cvx
+        print(f"case {n}: PreparedFoot.solve_arrays {t_fast * 1e6:.1f} us (KKT residual "
+              f"{res:.1e}), numpy.linalg.solve 11x11 {t_np * 1e6:.1f} us, cvxpy+Clarabel "
+              f"{t_cvx * 1e6:.0f} us (|x_cvxpy - x| = {np.abs(xc - x).max():.1e})", flush=True)
+        r_np, r_cvx = t_fast / t_np, t_cvx / t_fast
+        rows.append((f"(a) case {n}: PreparedFoot.solve_arrays / numpy.linalg.solve(N, s)",
+                     f"{r_np:.2f}x ({t_fast * 1e6:.1f} / {t_np * 1e6:.1f} us; fastest "
+                     f"blocks: {m_fast / m_np:.2f}x)", "<= 3x",
+                     "met" if r_np <= 3 else "MISSED"))
+        rows.append((f"(b) case {n}: cvxpy+Clarabel (new problem) / PreparedFoot",
+                     f"{r_cvx:.0f}x ({t_cvx * 1e6:.0f} / {t_fast * 1e6:.1f} us)", ">= 100x",
+                     "met" if r_cvx >= 100 else "MISSED"))
+
+    # -------------------------------------------------------------------- (c)
+    case = paper_case(24)
+    foot = footqp.assemble(params, case)
+    sol = footqp.solve(foot)
+    t_solve = per_call(lambda: footqp.solve(foot), repeats=args.repeats)
+    t_full = per_call(lambda: footqp.solve(params, case), repeats=args.repeats)
+    t_asm = per_call(lambda: footqp.assemble(params, case), repeats=args.repeats)
+    figs.update(solve=t_solve, solve_full=t_full, assemble=t_asm)
+    print(f"footqp.solve(foot) [{sol.solver}] {t_solve * 1e6:.0f} us; with assembly "
+          f"{t_full * 1e6:.0f} us (assemble alone {t_asm * 1e6:.0f} us)", flush=True)
+    rows.append(("(c) footqp.solve(assembled case 24), default: Clarabel, scaled, polished, "
+                 "certified", f"{t_solve * 1e6:.0f} us", "<= 150 us",
+                 "met" if t_solve <= 150e-6 else "MISSED"))
+    # where the default path's time goes
+    from footqp.solvers import solve_qp
+    from footqp.solvers.polish import polish
+    from footqp.solvers.scaling import scale_qp
+
+    qp = contact_qp(foot)
+    t_qp = per_call(lambda: contact_qp(foot), repeats=args.repeats)
+    t_scale = per_call(lambda: scale_qp(qp), repeats=args.repeats)
+    t_backend = per_call(lambda: solve_qp(qp, "clarabel"), repeats=args.repeats)
+    results = [solve_qp(qp, "clarabel") for _ in range(51)]
+    t_setup = float(np.median([r.setup_time for r in results]))
+    t_csolve = float(np.median([r.solve_time for r in results]))
+    t_polish = per_call(lambda: polish(qp, results[0]), repeats=args.repeats)
+    figs.update(qp=t_qp, scale=t_scale, backend=t_backend, polish=t_polish)
+    rows.append(("(c) ... of which: contact_qp (with determinacy check) / Ruiz scaling / "
+                 "solve_qp('clarabel') incl. scaling [Clarabel setup / Clarabel solve] / "
+                 "polish",
+                 f"{t_qp * 1e6:.0f} / {t_scale * 1e6:.0f} / {t_backend * 1e6:.0f} "
+                 f"[{t_setup * 1e6:.0f} / {t_csolve * 1e6:.0f}] / {t_polish * 1e6:.0f} us",
+                 "-", "-"))
+    rows.append(("(c) footqp.solve(params, case 24), assembly included",
+                 f"{t_full * 1e6:.0f} us (assemble alone {t_asm * 1e6:.0f} us)", "-", "-"))
+
+    # -------------------------------------------------------------------- (d)
+    script = Path(sys.executable).with_name("footqp")
+    exe = str(script) if script.exists() else shutil.which("footqp")
+    py_solve = ("import footqp; from footqp.cases import paper_case; "
+                "print(footqp.solve(footqp.load_parameters(), paper_case(24)).R)")
+    if exe and has_solve_subcommand(exe):
+        cmd = [exe, "solve", "--case", "24"]
+        how = f"`{Path(exe).name} solve --case 24` ({exe})"
+    else:
+        cmd = [sys.executable, "-c", py_solve]
+        how = ("`python -c \"import footqp; ...solve(load_parameters(), paper_case(24))\"` "
+               "(the CLI has no `solve` subcommand)")
+    t_proc, _, rc = process_times(cmd, args.runs)
+    t_numpy, _, _ = process_times([sys.executable, "-c", "import numpy"], args.runs)
+    t_python, _, _ = process_times([sys.executable, "-c", "pass"], args.runs)
+    mods = imported_modules(cmd)
+    heavy = [m for m in HEAVY if m in mods]
+    figs.update(proc=t_proc, numpy=t_numpy, python=t_python)
+    print(f"process: {how} {t_proc * 1e3:.0f} ms (exit {rc}); python -c 'import numpy' "
+          f"{t_numpy * 1e3:.0f} ms; python -c pass {t_python * 1e3:.0f} ms; imported: "
+          f"{', '.join(heavy) or 'none of ' + ', '.join(HEAVY)}", flush=True)
+    rows.append((f"(d) process wall time: {how}",
+                 f"{t_proc * 1e3:.0f} ms (exit code {rc})", "-", "-"))
+    rows.append(("(d) process wall time: `python -c \"import numpy\"`",
+                 f"{t_numpy * 1e3:.0f} ms (bare `python -c pass`: {t_python * 1e3:.0f} ms)",
+                 "-", "-"))
+    rows.append(("(d) ratio solve process / numpy process", f"{t_proc / t_numpy:.2f}x", "-",
+                 "-"))
+    for m in ("cvxpy", "qpsolvers", "matplotlib"):
+        rows.append((f"(d) `{m}` imported by the solve process", "yes" if m in mods else "no",
+                     "no", "met" if m not in mods else "MISSED"))
+    rows.append(("(d) other heavy packages imported",
+                 ", ".join(m for m in heavy if m not in ("cvxpy", "qpsolvers", "matplotlib"))
+                 or "none", "-", "-"))
+
+    # ------------------------------------------------------------------ report
+    w = max(len(r[0]) for r in rows)
+    print()
+    print(f"{'figure':<{w}}  {'measured':<36}  {'target':<9}  verdict")
+    for r in rows:
+        print(f"{r[0]:<{w}}  {r[1]:<36}  {r[2]:<9}  {r[3]}")
+    elapsed = time.perf_counter() - t_start
+    print(f"elapsed: {elapsed:.1f} s")
+    args.out.mkdir(parents=True, exist_ok=True)
+    given = sys.argv[1:] if argv is None else list(argv)
+    lines = machine_header("footqp's fast path: one foot, one load case",
+                           " ".join(["python benchmarks/bench_fastpath.py", *given]))
+    lines += [
+        f"- elapsed: {elapsed:.1f} s; per-call figures: median over {args.repeats} blocks of "
+        "back-to-back calls after a warm-up (cvxpy: fewer); process figures: median of "
+        f"{args.runs} runs after one warm-up run",
+        "",
+        *md_table(["figure", "measured", "target", "verdict"], [list(r) for r in rows]),
+        "",
+        "Notes:",
+        "",
+        "- (a) `PreparedFoot` caches the KKT inverse of each active set it meets and starts "
+        "from the last answer's set; a solve is a product with an 11 x 21 map plus the KKT "
+        "certificate. `numpy.linalg.solve(N, s)` is the paper's method alone (no signs, no "
+        "certificate).",
+        "- (b) cvxpy + Clarabel builds a new `cvxpy.Problem` each call (canonicalisation "
+        "dominates).",
+        "- (c) `footqp.solve` default path: Ruiz scaling, Clarabel, unscaling, exact polish on "
+        "the active set, KKT certificate, `ContactSolution`.",
+        "- (d) whole-process time includes interpreter start-up and imports; the console "
+        "script is run directly (not through a pyenv shim).",
+    ]
+    (args.out / "fastpath.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {args.out / 'fastpath.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
