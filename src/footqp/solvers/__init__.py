@@ -13,7 +13,7 @@ Registry names::
     cvxpy:<solver>      ... with a chosen one, e.g. cvxpy:clarabel, cvxpy:osqp
     qpsolvers:<solver>  any solver qpsolvers has installed: daqp, quadprog, piqp,
                         proxqp, highs, clarabel, osqp, ...
-    active-set          exact primal active-set method (numpy)
+    active-set          exact primal-dual active-set method (numpy)
     lemke               Lemke's complementary pivoting on the LCP (numpy)
 
 :func:`available_solvers` reports what is installed **without importing** any
@@ -102,7 +102,8 @@ def _registry() -> dict[str, SolverInfo]:
         "osqp": SolverInfo("osqp", "osqp_", ("osqp", "scipy"), "OSQP ADMM, own API"),
         "cvxpy": SolverInfo("cvxpy", "cvxpy_", ("cvxpy",), "cvxpy, its default QP solver"),
         "active-set": SolverInfo("active-set", "active_set", ("numpy",),
-                                 "primal active set with exact KKT solves (numpy)", exact=True),
+                                 "primal-dual active set with exact KKT solves (numpy)",
+                                 exact=True),
         "lemke": SolverInfo("lemke", "lemke", ("numpy",),
                             "Lemke complementary pivoting on the LCP (numpy)", exact=True),
     }
