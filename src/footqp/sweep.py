@@ -101,7 +101,6 @@ MAX_GRID_POINTS = 10**8
 _JOINT_PREFIX = "alpha_"
 _TABLE_HINT = 'sweep tables need pandas and pyarrow: pip install "footqp[table]"'
 _DASK_HINT = 'a distributed sweep needs dask.distributed: pip install "footqp[dask]"'
-_PLOT_HINT = 'plotting needs matplotlib: pip install "footqp[plot]"'
 _FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
 # grid order, slowest to fastest: the foot (categoricals, heel height, alpha) changes
 # least often, so consecutive rows share one KKT factorisation
@@ -994,14 +993,9 @@ def run_sweep(
 
 # ------------------------------------------------------------------- plot
 def _pyplot():
-    try:
-        import matplotlib
-    except ImportError as exc:
-        raise ImportError(_PLOT_HINT) from exc
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    from .plotting import _pyplot as pyplot  # one place imports matplotlib (Agg)
 
-    return plt
+    return pyplot()
 
 
 def _numeric_inputs(names) -> list[str]:
