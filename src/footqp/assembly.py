@@ -17,28 +17,105 @@ from .loadcase import LoadCase
 from .parameters import N_RAYS, FootParameters
 from .units import Scales
 
-__all__ = ["AssembledFoot", "assemble", "ray_angles"]
+__all__ = [
+    "AssembledFoot",
+    "aponeurosis_constants",
+    "assemble",
+    "contact_hessian",
+    "contact_linear",
+    "floor_offsets",
+    "moment_arms",
+    "ray_angles",
+]
 
 
-def ray_angles(params: FootParameters, heel_height_cm: float) -> np.ndarray:
+def ray_angles(params: FootParameters, heel_height_cm) -> np.ndarray:
     """``theta_j`` (radians) of the ray frames for a heel raised by ``h`` (p. 991).
 
     The paper leaves the rule unstated; ``sin(theta_j) = h / (x_0j - x_R)`` (the
     heel contact at ``x_R`` is raised ``h`` above the head's floor contact)
     reproduces Table 1.  ``heel_angle_rule = "tan"`` gives the alternative.
+
+    ``heel_height_cm`` may be an array: the result then has a last axis of 5.
     """
-    h = float(heel_height_cm)
+    h = np.asarray(heel_height_cm, dtype=float)
     span = params.head_x_cm - params.heel_x_cm
     if params.heel_angle_rule == "tan":
-        return np.arctan(h / span)
-    if h >= span.min():
+        return np.arctan(h[..., None] / span)
+    if np.any(h >= span.min()):
         raise LoadCaseError(
             "heel_height_cm",
             heel_height_cm,
             f"must be below the heel-to-head distance {span.min():.3f} cm "
             "(sin(theta_j) = h / (x_0j - x_R) <= 1)",
         )
-    return np.arcsin(h / span)
+    return np.arcsin(h[..., None] / span)
+
+
+def moment_arms(params: FootParameters, theta: np.ndarray) -> np.ndarray:
+    """``d_j = x_0j cos(theta_j) - y_v sin(theta_j)`` (eq. 2), non-dimensional."""
+    sc = Scales(params.total_load_N, params.foot_length_cm)
+    return sc.length(params.head_x_cm) * np.cos(theta) - sc.length(
+        params.talus_load_y_cm
+    ) * np.sin(theta)
+
+
+def aponeurosis_constants(params: FootParameters) -> tuple[np.ndarray, np.ndarray]:
+    """``(k_j, v_j)`` of eq. (4): ``k_j = E_p A_p L / (W l_pj)`` (eq. 29) and
+    ``v_j = k_j delta_x_j / L`` (eq. 30), non-dimensional."""
+    sc = Scales(params.total_load_N, params.foot_length_cm)
+    lp = params.aponeurosis_lengths_cm
+    k = sc.stiffness(params.aponeurosis_modulus_N_per_cm2 * params.aponeurosis_area_cm2 / lp)
+    return k, k * sc.length(params.windlass_lever_cm)
+
+
+def floor_offsets(params: FootParameters, beta_deg) -> np.ndarray:
+    """``Delta_j = z_j tan(beta)`` (eq. 3): the tilted floor under head ``j``.
+
+    ``beta_deg`` may be an array: the result then has a last axis of 5.
+    """
+    sc = Scales(params.total_load_N, params.foot_length_cm)
+    return sc.length(params.head_z_cm) * np.tan(np.deg2rad(np.asarray(beta_deg, float)))[
+        ..., None
+    ]
+
+
+def contact_hessian(A, B, C, D, theta, stiffness, kinematics: str) -> np.ndarray:
+    """``H = P^T G P + diag(0, 1/k)`` of the complementary energy, batched.
+
+    ``G = [[C, D], [-A, -B]]`` and ``[V; U] = P [R; T]`` with ``V = R cos(theta)``
+    and ``U = T`` (``"paper"``) or ``U = R sin(theta) + T`` (``"exact"``, eq. 5).
+    ``A..D`` are ``(..., 5, 5)``, ``theta`` ``(..., 5)``.  Written by blocks: the
+    lower off-diagonal block is the transpose of the upper one (``D = -A^T``,
+    ``B = B^T`` hold exactly), and the R block is symmetrised against rounding.
+    """
+    cos = np.cos(theta)
+    ci, cj = cos[..., :, None], cos[..., None, :]
+    RR = ci * C * cj
+    RT = ci * D
+    if kinematics == "exact":
+        sin = np.sin(theta)
+        si, sj = sin[..., :, None], sin[..., None, :]
+        RR = RR + ci * D * sj - si * A * cj - si * B * sj
+        RT = RT - si * B
+    shape = np.broadcast_shapes(RR.shape, B.shape)[:-2]
+    H = np.empty((*shape, 2 * N_RAYS, 2 * N_RAYS))
+    H[..., :N_RAYS, :N_RAYS] = 0.5 * (RR + np.swapaxes(RR, -1, -2))
+    H[..., :N_RAYS, N_RAYS:] = RT
+    H[..., N_RAYS:, :N_RAYS] = np.swapaxes(RT, -1, -2)
+    H[..., N_RAYS:, N_RAYS:] = -B + np.diag(1.0 / stiffness)
+    return H
+
+
+def contact_linear(delta, theta, stiffness, windlass) -> np.ndarray:
+    """``g = [-Delta; -v theta / k]``: the linear term of the complementary energy."""
+    delta, theta = np.asarray(delta, float), np.asarray(theta, float)
+    shape = np.broadcast_shapes(delta.shape, theta.shape)
+    return np.concatenate(
+        [np.broadcast_to(-delta, shape), np.broadcast_to(-(windlass / stiffness) * theta,
+                                                         shape)],
+        axis=-1,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,25 +226,18 @@ def assemble(
             n_points=n_points,
         )
     theta = ray_angles(params, case.heel_height_cm)
-    cos, sin = np.cos(theta), np.sin(theta)
-    x0 = sc.length(params.head_x_cm)
-    arm = x0 * cos - sc.length(params.talus_load_y_cm) * sin
-    lp = params.aponeurosis_lengths_cm
-    stiffness = sc.stiffness(
-        params.aponeurosis_modulus_N_per_cm2 * params.aponeurosis_area_cm2 / lp
-    )
-    windlass = stiffness * sc.length(params.windlass_lever_cm)
-    delta = sc.length(params.head_z_cm) * np.tan(np.deg2rad(case.beta_deg))
+    arm = moment_arms(params, theta)
+    stiffness, windlass = aponeurosis_constants(params)
+    delta = floor_offsets(params, case.beta_deg)
 
     P = np.zeros((2 * N_RAYS, 2 * N_RAYS))
-    P[:N_RAYS, :N_RAYS] = np.diag(cos)  # V = R cos(theta)
+    P[:N_RAYS, :N_RAYS] = np.diag(np.cos(theta))  # V = R cos(theta)
     if case.kinematics == "exact":
-        P[N_RAYS:, :N_RAYS] = np.diag(sin)  # U = R sin(theta) + T
+        P[N_RAYS:, :N_RAYS] = np.diag(np.sin(theta))  # U = R sin(theta) + T
     P[N_RAYS:, N_RAYS:] = np.eye(N_RAYS)
-    H = P.T @ compliance.G @ P
-    H[N_RAYS:, N_RAYS:] += np.diag(1.0 / stiffness)
-    H = 0.5 * (H + H.T)  # exact symmetry: G is symmetric up to rounding
-    g = np.concatenate([-delta, -windlass * theta / stiffness])
+    c = compliance
+    H = contact_hessian(c.A, c.B, c.C, c.D, theta, stiffness, case.kinematics)
+    g = contact_linear(delta, theta, stiffness, windlass)
     for a in (theta, arm, stiffness, windlass, delta, P, H, g):
         a.setflags(write=False)
     return AssembledFoot(

@@ -19,13 +19,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .assembly import (
+    aponeurosis_constants,
+    contact_hessian,
+    contact_linear,
+    floor_offsets,
+    moment_arms,
+    ray_angles,
+)
 from .compliance import (
     DEFAULT_QUADRATURE_POINTS,
     joint_alphas,
     joint_compliance,
     metatarsal_compliance,
 )
-from .errors import IndeterminateError, InfeasibleLoadError, LoadCaseError, SolverError
+from .errors import IndeterminateError, LoadCaseError, SolverError
+from .formulation import moment_equality
 from .loadcase import KINEMATICS, METATARSAL_MODELS, METATARSALS
 from .parameters import N_RAYS, FootParameters
 from .solvers.batch import SharedKKT, solve_batch
@@ -212,12 +221,8 @@ def iter_solve_many(
         bone = np.stack([c.A, c.B, c.C, c.D])
     span = params.head_x_cm - params.heel_x_cm
     x0 = sc.length(params.head_x_cm)
-    yv = float(sc.length(params.talus_load_y_cm))
     xR = float(sc.length(params.heel_x_cm))
-    z = sc.length(params.head_z_cm)
-    lp = params.aponeurosis_lengths_cm
-    k = sc.stiffness(params.aponeurosis_modulus_N_per_cm2 * params.aponeurosis_area_cm2 / lp)
-    v = k * sc.length(params.windlass_lever_cm)
+    k, v = aponeurosis_constants(params)
     mode_moment = moment is not None
     shared_cache: dict[tuple, SharedKKT] = {}
 
@@ -270,43 +275,16 @@ def iter_solve_many(
         else:
             r0 = np.zeros(m)
 
-        theta = (np.arctan(h[:, None] / span) if params.heel_angle_rule == "tan"
-                 else np.arcsin(h[:, None] / span))
-        cos, sin = np.cos(theta), np.sin(theta)
+        theta = ray_angles(params, h)
         # with a fixed foot the Hessian is built once (row 0) and shared
-        hc, hs = (cos[:1], sin[:1]) if matrix_key else (cos, sin)
-        sw = hs if kinematics == "exact" else np.zeros_like(hs)
-        Am, Bm, Cm, Dm = comp[:, 0], comp[:, 1], comp[:, 2], comp[:, 3]
-        # H = P'GP + diag(0, 1/k), G = [[C, D], [-A, -B]], P = [[cos, 0], [sin', I]] (eq. 5)
-        ci, cj = hc[:, :, None], hc[:, None, :]
-        si, sj = sw[:, :, None], sw[:, None, :]
-        H = np.empty((comp.shape[0], 2 * N_RAYS, 2 * N_RAYS))
-        if kinematics == "exact":
-            H[:, :N_RAYS, :N_RAYS] = ci * Cm * cj + ci * Dm * sj - si * Am * cj - si * Bm * sj
-            H[:, :N_RAYS, N_RAYS:] = ci * Dm - si * Bm
-        else:  # sin terms vanish
-            H[:, :N_RAYS, :N_RAYS] = ci * Cm * cj
-            H[:, :N_RAYS, N_RAYS:] = ci * Dm
-        # D = -A^T and B = B^T hold exactly (validated), so the lower block is the
-        # transpose of the upper one and H is symmetric by construction
-        H[:, N_RAYS:, :N_RAYS] = np.swapaxes(H[:, :N_RAYS, N_RAYS:], 1, 2)
-        H[:, N_RAYS:, N_RAYS:] = -Bm + np.diag(1.0 / k)
-        H[:, :N_RAYS, :N_RAYS] = 0.5 * (H[:, :N_RAYS, :N_RAYS]
-                                        + np.swapaxes(H[:, :N_RAYS, :N_RAYS], 1, 2))
-        q = np.concatenate([-z * np.tan(np.deg2rad(beta))[:, None], -(v / k) * theta], axis=1)
+        H = contact_hessian(comp[:, 0], comp[:, 1], comp[:, 2], comp[:, 3],
+                            theta[:1] if matrix_key else theta, k, kinematics)
+        q = contact_linear(floor_offsets(params, beta), theta, k, v)
         ones = np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
         if mode_moment:
-            Mv = np.asarray(cols["moment"][sl], float)
-            lever = x0 - xR  # heel down: theta = 0, d_j = x_0j
-            target = Mv - xR
-            bad = (target <= 0) | (target > lever.max())
-            if np.any(bad):
-                i = int(np.argmax(bad))
-                raise InfeasibleLoadError(
-                    f"row {start + i}: moment {Mv[i]:g} W L cannot be balanced (the heel and "
-                    f"heads balance moments in ({xR:.4f}, {x0.max():.4f}] W L); the foot tips"
-                )
-            A = np.concatenate([lever, np.zeros(N_RAYS)])[None, :]
+            # heel down: theta = 0, so the moment arms are d_j = x_0j for every row
+            A, target = moment_equality(x0, xR, np.asarray(cols["moment"][sl], float),
+                                        first_row=start)
             b = target[:, None]
             G = ones[None, :]
             hh = np.ones((m, 1))
@@ -339,8 +317,7 @@ def iter_solve_many(
             heel_gap = res.z[:, 0].copy()
         else:
             R0 = r0.copy()
-            arm = x0 * cos - yv * sin
-            M = np.einsum("nj,nj->n", arm, R) + xR * R0
+            M = np.einsum("nj,nj->n", moment_arms(params, theta), R) + xR * R0
             heel_gap = np.full(m, np.nan)
         yield BatchSolution(
             R=R, T=T, M=M, R0=R0, gap=res.w[:, :N_RAYS], slack=res.w[:, N_RAYS:],

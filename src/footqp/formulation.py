@@ -53,6 +53,7 @@ __all__ = [
     "bilateral_system",
     "check_determinate",
     "contact_qp",
+    "moment_equality",
     "solve_bilateral",
 ]
 
@@ -170,18 +171,7 @@ def contact_qp(foot: AssembledFoot, *, check: bool = True) -> QuadraticProgram:
     n = N_RAYS
     ones = np.concatenate([np.ones(n), np.zeros(n)])
     if foot.case.prescribes_moment:
-        lever = foot.arm - foot.heel_arm
-        target = foot.case.moment - foot.heel_arm
-        if not 0.0 < target <= lever.max():
-            lo, hi = foot.heel_arm, float(foot.arm.max())
-            raise InfeasibleLoadError(
-                f"moment {foot.case.moment:g} W L cannot be balanced: with the heel down "
-                f"the heel and heads balance moments in ({lo:.4f}, {hi:.4f}] W L "
-                f"(x_R, max d_j); outside it the foot tips "
-                f"{'backwards onto the heel' if target <= 0 else 'forwards over the heads'}"
-            )
-        A = np.concatenate([lever, np.zeros(n)])[None, :]
-        b = np.array([target])
+        A, b = moment_equality(foot.arm, foot.heel_arm, np.array([foot.case.moment]))
         G = ones[None, :]
         h = np.array([1.0])
     else:
@@ -195,6 +185,34 @@ def contact_qp(foot: AssembledFoot, *, check: bool = True) -> QuadraticProgram:
     if check:
         check_determinate(foot)
     return qp
+
+
+def moment_equality(
+    arm: np.ndarray, heel_arm: float, moment: np.ndarray, *, first_row: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``sum (d_j - x_R) R_j = M - x_R`` (eq. 2b with ``R_0 = 1 - sum R``) for moments ``M``.
+
+    Returns the row ``A = [d - x_R, 0]`` and ``b = M - x_R`` (one entry per moment).
+
+    Raises
+    ------
+    InfeasibleLoadError
+        A moment outside ``(x_R, max d_j]``: the heel and heads cannot balance it
+        and the foot tips.  With ``first_row``, the message names the row.
+    """
+    lever = arm - heel_arm
+    target = np.asarray(moment, dtype=float) - heel_arm
+    bad = ~((target > 0.0) & (target <= lever.max()))
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        where = "" if first_row is None else f"row {first_row + i}: "
+        raise InfeasibleLoadError(
+            f"{where}moment {moment[i]:g} W L cannot be balanced: with the heel down the "
+            f"heel and heads balance moments in ({heel_arm:.4f}, {arm.max():.4f}] W L "
+            f"(x_R, max d_j); outside it the foot tips "
+            f"{'backwards onto the heel' if target[i] <= 0 else 'forwards over the heads'}"
+        )
+    return np.concatenate([lever, np.zeros(N_RAYS)])[None, :], target
 
 
 def solve_bilateral(foot: AssembledFoot) -> BilateralSolution:
