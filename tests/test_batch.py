@@ -137,7 +137,10 @@ def test_prepared_foot_matches_solve(foot_params, number):
         fast = footqp.PreparedFoot(foot)
         x, res = fast.solve_arrays()
         assert np.abs(x - ref.x).max() <= AGREE and res <= 1e-10
-        sol = fast.solve()
+        # its inlined certificate is the general one
+        sol_full = fast.solve()
+        assert abs(res - sol_full.residuals.max) <= 1e-15
+        sol = sol_full
         assert sol.lifted_heads == ref.lifted_heads and sol.slack_bands == ref.slack_bands
         assert np.abs(sol.gap - ref.gap).max() <= AGREE
 

@@ -94,8 +94,8 @@ class PreparedFoot:
             out = (rhs_full * keep) @ mapping
             x = out[:n]
             grad = out[s:] + q
+            z = out[n + me : s]
             if self.mi:
-                z = out[n + me : s]
                 slack = h - self._G @ x
                 ni = np.where(ineq, z > tol, slack < -tol)
             else:
@@ -110,8 +110,10 @@ class PreparedFoot:
         self._bounds, self._ineq, self._code = bounds, ineq, code
         x = np.maximum(x, 0.0)  # weakly active variables a rounding error below 0
         w = np.where(bounds, grad, 0.0)
-        # KKT certificate of the unscaled problem (footqp.problem.kkt_residuals,
-        # inlined): feasibility, stationarity, signs, complementarity
+        # The KKT certificate of the unscaled problem: the terms of
+        # footqp.solvers.batch.kkt_residual_max, written out for one point (the
+        # batched function costs ~7 us more here, a third of the whole solve;
+        # tests/test_batch.py checks the two agree).  x >= 0 holds by the clip above.
         parts = [np.abs(self._A @ x - b), np.abs(grad - w), -w, np.abs(np.minimum(w, x))]
         if self.mi:
             parts += [-slack, -z, np.abs(np.minimum(z, slack))]

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BatchKKT", "SharedKKT", "solve_batch"]
+__all__ = ["BatchKKT", "SharedKKT", "kkt_residual_max", "solve_batch"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -253,7 +253,7 @@ def solve_batch(
     x = np.maximum(x, 0.0)  # weakly active variables a rounding error below 0
     grad = _grad(P, A, G, x, y, z, q)
     w = np.where(bounds, grad, 0.0)
-    residual = _residuals(A, G, b, h, x, y, z, w, grad)
+    residual = kkt_residual_max(A, G, b, h, x, z, w, grad)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback)
 
 
@@ -274,11 +274,13 @@ def _grad(P, A, G, x, y, z, q):
     return out
 
 
-def _residuals(A, G, b, h, x, y, z, w, grad):
-    """Max KKT residual per QP (primal, dual, complementarity; lb = 0).
+def kkt_residual_max(A, G, b, h, x, z, w, grad):
+    """Max KKT residual per QP (primal, dual, complementarity; lb = 0), batched.
 
-    The terms of :func:`footqp.problem.kkt_residuals`, as columns of one array
-    so a single row-wise max reduces them.
+    The terms of :func:`footqp.problem.kkt_residuals` for stacked points
+    ``(N, n)`` (``grad = P x + q + A'y + G'z``), as columns of one array so a
+    single row-wise max reduces them.  ``A`` and ``G`` are shared ``(m, n)`` or
+    stacked ``(N, m, n)``.
     """
     slack = h - _matvec(G, x)
     terms = np.concatenate(
