@@ -60,6 +60,8 @@ def _masked_kkt(P, A, G, bounds, ineq):
     idx = np.concatenate([np.arange(n), n + me + np.arange(mi)])
     mask = np.zeros((*batch, s), dtype=bool)
     mask[..., idx] = np.broadcast_to(off, (*batch, n + mi))
+    if not mask.any():
+        return K, mask
     K = np.where(mask[..., :, None] | mask[..., None, :], 0.0, K)
     diag = np.einsum("...ii->...i", K)
     diag[...] = np.where(mask, 1.0, diag)
@@ -173,8 +175,10 @@ def solve_batch(
     for _ in range(max_iter):
         if pending.size == 0:
             break
-        bp, ip = bounds[pending], ineq[pending]
-        rhs = _rhs(q[pending], b[pending], h[pending], bp, ip)
+        every = pending.size == N  # first pass: whole arrays, no gathers
+        rows = slice(None) if every else pending
+        bp, ip = bounds[rows], ineq[rows]
+        rhs = _rhs(q[rows], b[rows], h[rows], bp, ip)
         if is_shared:
             codes = shared.code(bp, ip)
             order = np.argsort(codes, kind="stable")
@@ -194,11 +198,11 @@ def solve_batch(
             out = np.empty_like(out_sorted)
             out[order] = out_sorted
             sol = out[:, : rhs.shape[1]]
-            grad_shared = out[:, rhs.shape[1] :] + q[pending]
+            grad_shared = out[:, rhs.shape[1] :] + q[rows]
         else:
             if K_full is None:
                 K_full, _ = _masked_kkt(P, A, G, np.zeros((N, n), bool), np.ones((N, mi), bool))
-            K = K_full[pending]
+            K = K_full if every else K_full[pending]
             off = np.concatenate([bp, ~ip], axis=1)
             if off.any():
                 keep = np.ones((len(pending), n + me + mi))
@@ -217,20 +221,20 @@ def solve_batch(
                     except np.linalg.LinAlgError:
                         pass
         xs, ys, zs = sol[:, :n], sol[:, n : n + me], sol[:, n + me :]
-        x[pending], y[pending], z[pending] = xs, ys, zs
-        iterations[pending] += 1
-        Pp = P[pending] if P.ndim == 3 else P
-        Ap = A[pending] if A.ndim == 3 else A
-        Gp = G[pending] if G.ndim == 3 else G
-        grad = grad_shared if is_shared else _grad(Pp, Ap, Gp, xs, ys, zs, q[pending])
-        slack = h[pending] - _matvec(Gp, xs) if mi else np.zeros((len(pending), 0))
-        tol = tol_all[pending]
+        x[rows], y[rows], z[rows] = xs, ys, zs
+        iterations[rows] += 1
+        Pp = P[rows] if P.ndim == 3 else P
+        Ap = A[rows] if A.ndim == 3 else A
+        Gp = G[rows] if G.ndim == 3 else G
+        grad = grad_shared if is_shared else _grad(Pp, Ap, Gp, xs, ys, zs, q[rows])
+        slack = h[rows] - _matvec(Gp, xs) if mi else np.zeros((len(pending), 0))
+        tol = tol_all[rows]
         nb = np.where(bp, grad > tol, xs < -tol)
         ni = np.where(ip, zs > tol, slack < -tol)
         finite = np.isfinite(sol).all(axis=1)
         done = finite & (nb == bp).all(axis=1) & (ni == ip).all(axis=1)
-        bounds[pending] = np.where(finite[:, None], nb, bp)
-        ineq[pending] = np.where(finite[:, None], ni, ip)
+        bounds[rows] = np.where(finite[:, None], nb, bp)
+        ineq[rows] = np.where(finite[:, None], ni, ip)
         stuck.append(pending[~finite])  # singular KKT on this set: single-QP method
         pending = pending[~(done | ~finite)]
 
