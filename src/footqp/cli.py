@@ -154,6 +154,9 @@ def _cmd_params_show(args: argparse.Namespace) -> int:
         if key == "field":
             print("-" * (w_field + w_value + w_unit + w_inf + 8 + len("source")))
     print()
+    print("joints, in per-joint alpha order (LoadCase(alpha_deg={name: value}), "
+          "joint_alpha_deg_per_WL):")
+    print("  " + ", ".join(params.joint_names))
     print("INFERRED: not printed in the paper; the value reproduces Table 1.")
     return EXIT_OK
 
