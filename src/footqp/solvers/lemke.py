@@ -23,6 +23,7 @@ refinement), so the answer is exact to rounding whatever the pivoting history.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -34,20 +35,15 @@ __all__ = ["LemkeResult", "lemke", "solve"]
 NAME = "lemke"
 
 
+@dataclass(frozen=True, eq=False)
 class LemkeResult:
     """Outcome of :func:`lemke`: ``z`` (or ``None``), ``status``, ``iterations``, ``basis``."""
 
-    __slots__ = ("basis", "iterations", "status", "success", "z")
-
-    def __init__(self, z, success, status, iterations, basis):
-        self.z = z
-        self.success = success
-        self.status = status
-        self.iterations = iterations
-        self.basis = basis
-
-    def __repr__(self) -> str:
-        return f"LemkeResult(status={self.status!r}, iterations={self.iterations})"
+    z: np.ndarray | None
+    success: bool
+    status: str
+    iterations: int
+    basis: np.ndarray | None
 
 
 def _lexicographic_row(T: np.ndarray, rows: np.ndarray, col: np.ndarray, k: int,
