@@ -37,7 +37,7 @@ from .errors import IndeterminateError, LoadCaseError, SolverError
 from .formulation import moment_equality
 from .loadcase import KINEMATICS, METATARSAL_MODELS, METATARSALS
 from .parameters import N_RAYS, FootParameters
-from .solvers.batch import SharedKKT, solve_batch
+from .solvers.batch import BatchKKT, SharedKKT, solve_batch
 from .units import Scales
 
 __all__ = ["BatchSolution", "iter_solve_many", "solve_many"]
@@ -112,6 +112,37 @@ class BatchSolution:
     def concatenate(cls, parts: list[BatchSolution]) -> BatchSolution:
         names = cls.__dataclass_fields__
         return cls(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in names})
+
+
+#: Most shared KKT caches (one per foot: heel height and alpha) kept across chunks.
+_FEET_CACHED = 256
+
+
+def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache) -> BatchKKT:
+    """Solve the rows of each distinct foot with that foot's shared KKT inverses."""
+    order = np.argsort(which, kind="stable")
+    cuts = np.flatnonzero(np.diff(which[order])) + 1
+    parts = []
+    for rows in np.split(order, cuts):
+        g = int(which[rows[0]])
+        key = feet[g].tobytes()
+        shared = cache.get(key)
+        if shared is None:
+            if len(cache) >= _FEET_CACHED:
+                cache.clear()  # bounded memory
+            P = hessian(first[g : g + 1])[0]
+            shared = cache[key] = SharedKKT(P, A, G)
+        parts.append((rows, solve_batch(shared.P, q[rows], A, b[rows], G, hh[rows],
+                                        shared=shared)))
+    m = q.shape[0]
+    out = {}
+    for name in ("x", "y", "z", "w", "bounds", "ineq", "residual", "iterations", "fallback"):
+        sample = getattr(parts[0][1], name)
+        arr = np.empty((m, *sample.shape[1:]), dtype=sample.dtype)
+        for rows, res in parts:
+            arr[rows] = getattr(res, name)
+        out[name] = arr
+    return BatchKKT(**out)
 
 
 def _column(name: str, value, n: int | None) -> np.ndarray:
@@ -224,7 +255,7 @@ def iter_solve_many(
     xR = float(sc.length(params.heel_x_cm))
     k, v = aponeurosis_constants(params)
     mode_moment = moment is not None
-    shared_cache: dict[tuple, SharedKKT] = {}
+    shared_cache: dict[bytes, SharedKKT] = {}
 
     for start in range(0, n, int(chunk_size)):
         stop = min(n, start + int(chunk_size))
@@ -244,19 +275,13 @@ def iter_solve_many(
             _check_rows("alpha_deg", ~np.isfinite(a), a,
                         "must be finite (or give joint_alpha_deg)", start)
             _check_rows("alpha_deg", a < 0, a, "must be >= 0", start)
-            matrix_key = bool((h == h[0]).all() and (a == a[0]).all())
-            alpha_rad = np.deg2rad(a[:1] if matrix_key else a)
-            comp = alpha_rad[:, None, None, None] * unit_sum + bone
-            all_rigid = alpha_rad == 0
+            all_rigid = a == 0
         else:
             a = np.asarray(joint_alpha[sl], float)
             bad = ~np.isfinite(a).all(axis=1) | (a < 0).any(axis=1)
             _check_rows("joint_alpha_deg", bad, np.nanmax(np.abs(a), axis=1),
                         "must be finite and >= 0", start)
-            matrix_key = bool((h == h[0]).all() and (a == a[0]).all())
-            alpha_rad = np.deg2rad(a[:1] if matrix_key else a)
-            comp = np.einsum("nj,jcab->ncab", alpha_rad, unit) + bone
-            all_rigid = (alpha_rad == 0).all(axis=1)
+            all_rigid = (a == 0).all(axis=1)
         if metatarsals == "rigid" and np.any(all_rigid):
             i = int(np.argmax(all_rigid))
             raise IndeterminateError(
@@ -276,9 +301,6 @@ def iter_solve_many(
             r0 = np.zeros(m)
 
         theta = ray_angles(params, h)
-        # with a fixed foot the Hessian is built once (row 0) and shared
-        H = contact_hessian(comp[:, 0], comp[:, 1], comp[:, 2], comp[:, 3],
-                            theta[:1] if matrix_key else theta, k, kinematics)
         q = contact_linear(floor_offsets(params, beta), theta, k, v)
         ones = np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
         if mode_moment:
@@ -293,16 +315,26 @@ def iter_solve_many(
             b = (1.0 - r0)[:, None]
             G = np.zeros((0, 2 * N_RAYS))
             hh = np.zeros((m, 0))
-        shared = None
-        P = H
-        if matrix_key:
-            P = H[0]
-            ck = (float(h[0]), np.asarray(a[0]).tobytes())
-            shared = shared_cache.get(ck)
-            if shared is None:
-                shared_cache.clear()  # one foot at a time: bounded memory
-                shared = shared_cache[ck] = SharedKKT(P, A, G)
-        res = solve_batch(P, q, A, b, G, hh, shared=shared)
+
+        def hessian(rows, alpha_deg=a, theta=theta):
+            """Hessians of the given rows (one per row), eq. (12) then P'GP."""
+            alpha_rad = np.deg2rad(alpha_deg[rows])
+            if alpha_rad.ndim == 1:
+                comp = alpha_rad[:, None, None, None] * unit_sum + bone
+            else:
+                comp = np.einsum("nj,jcab->ncab", alpha_rad, unit) + bone
+            return contact_hessian(comp[:, 0], comp[:, 1], comp[:, 2], comp[:, 3],
+                                   theta[rows], k, kinematics)
+
+        # Rows that share heel height and alpha share the Hessian: solve each such
+        # foot with cached KKT inverses (grids repeat a foot over many betas).
+        keys = np.column_stack([h, a.reshape(m, -1)])
+        feet, first, which = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        which = which.reshape(-1)
+        if len(feet) <= max(1, m // 32):
+            res = _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, shared_cache)
+        else:
+            res = solve_batch(hessian(slice(None)), q, A, b, G, hh)
         bad = ~(res.residual <= tolerance)
         if np.any(bad):
             i = int(np.argmax(bad))
