@@ -328,11 +328,18 @@ def iter_solve_many(
 
         # Rows that share heel height and alpha share the Hessian: solve each such
         # foot with cached KKT inverses (grids repeat a foot over many betas).
-        keys = np.column_stack([h, a.reshape(m, -1)])
-        feet, first, which = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-        which = which.reshape(-1)
-        if len(feet) <= max(1, m // 32):
-            res = _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, shared_cache)
+        limit = max(1, m // 32)
+        few = np.unique(h).size <= limit and (
+            a.ndim == 2 or np.unique(a).size <= limit
+        )  # cheap 1-D checks first: random cases skip the row-wise unique below
+        if few:
+            keys = np.column_stack([h, a.reshape(m, -1)])
+            feet, first, which = np.unique(keys, axis=0, return_index=True,
+                                           return_inverse=True)
+            few = len(feet) <= limit
+        if few:
+            res = _solve_by_foot(hessian, feet, first, which.reshape(-1), q, A, b, G, hh,
+                                 shared_cache)
         else:
             res = solve_batch(hessian(slice(None)), q, A, b, G, hh)
         bad = ~(res.residual <= tolerance)
