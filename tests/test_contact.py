@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import numpy as np
@@ -29,7 +28,7 @@ from footqp.errors import (
 from footqp.formulation import bilateral_system, contact_qp, solve_bilateral
 from footqp.loadcase import LoadCase
 from footqp.problem import kkt_residuals
-from footqp.solvers import available_solvers, get_solver_info, list_solvers
+from footqp.solvers import available_solvers, list_solvers
 from footqp.solvers._base import SolverResult
 from footqp.solvers.active_set import kkt_on_active_set
 from footqp.solvers.lemke import lemke
@@ -54,21 +53,12 @@ BILATERAL = 1e-12
 
 
 def _backend_params():
-    """Installed backends, with an xfail where the backend module is not written yet."""
-    out = []
-    for name in available_solvers():
-        if name.startswith("cvxpy") and name not in CVXPY_TESTED:
-            continue
-        module = f"footqp.solvers.{get_solver_info(name).module}"
-        marks = ()
-        if importlib.util.find_spec(module) is None:
-            marks = pytest.mark.xfail(
-                reason=f"{module} is not written yet (backend under construction)",
-                raises=ModuleNotFoundError,
-                strict=True,
-            )
-        out.append(pytest.param(name, marks=marks, id=name))
-    return out
+    """Installed backends (cvxpy only through the solvers in ``CVXPY_TESTED``)."""
+    return [
+        pytest.param(name, id=name)
+        for name in available_solvers()
+        if not name.startswith("cvxpy") or name in CVXPY_TESTED
+    ]
 
 
 BACKENDS = _backend_params()
