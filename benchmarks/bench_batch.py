@@ -151,6 +151,24 @@ def agreement_batched(ts, params) -> tuple[dict[str, float], int]:
     return worst, count
 
 
+def _throughput_row(short: str, label: str, target: float, n: int, repeats: int,
+                    solve) -> list[str]:
+    """Warm up ``solve(5000)``, time ``solve()`` (N cases) ``repeats`` times, report a row."""
+    solve(5000)
+    last = {}
+
+    def run():
+        last["res"] = solve()
+
+    rate, times = throughput(run, n, repeats)
+    res = float(last.pop("res").residual.max())
+    print(f"{short}, N={n:,}: {rate:,.0f} solves/s (runs "
+          f"{', '.join(f'{t:.2f}' for t in times)} s), max KKT residual {res:.1e}", flush=True)
+    return [label, f"{rate:,.0f} solves/s (median of {repeats}: {np.median(times):.2f} s; "
+            f"max KKT residual {res:.0e})", f">= {target:,.0f}/s",
+            "met" if rate >= target else "MISSED"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of (a) and (b)")
@@ -173,45 +191,24 @@ def main(argv=None) -> int:
     n = args.n_fixed
     beta = rng.uniform(-5.0, 5.0, n)
     share = rng.uniform(0.0, 0.9, n)
-    solve_many(params, beta_deg=beta[:5000], heel_load=share[:5000], alpha_deg=10.0, **chunk)
-    last = {}
-
-    def run_a():
-        last["a"] = solve_many(params, beta_deg=beta, heel_load=share, alpha_deg=10.0, **chunk)
-
-    rate_a, times_a = throughput(run_a, n, args.repeats)
-    res_a = float(last["a"].residual.max())
-    del last["a"]
-    print(f"(a) fixed foot, N={n:,}: {rate_a:,.0f} solves/s (runs "
-          f"{', '.join(f'{t:.2f}' for t in times_a)} s), max KKT residual {res_a:.1e}",
-          flush=True)
-    rows.append([f"(a) fixed foot, beta and heel share vary, N = {n:,}",
-                 f"{rate_a:,.0f} solves/s (median of {args.repeats}: "
-                 f"{np.median(times_a):.2f} s; max KKT residual {res_a:.0e})",
-                 ">= 250,000/s", "met" if rate_a >= 250_000 else "MISSED"])
+    rows.append(_throughput_row(
+        "(a) fixed foot", f"(a) fixed foot, beta and heel share vary, N = {n:,}", 250_000,
+        n, args.repeats,
+        lambda k=n: solve_many(params, beta_deg=beta[:k], heel_load=share[:k], alpha_deg=10.0,
+                               **chunk)))
 
     # (b) every case its own alpha and heel height (heel up 0..12 cm), beta varies
     n = args.n_varying
     alpha = 10.0 ** rng.uniform(-1.0, 2.0, n)
     height = rng.uniform(0.0, 12.0, n)
     beta_b = rng.uniform(-5.0, 5.0, n)
-    solve_many(params, heel_height_cm=height[:5000], beta_deg=beta_b[:5000],
-               alpha_deg=alpha[:5000], **chunk)
-
-    def run_b():
-        last["b"] = solve_many(params, heel_height_cm=height, beta_deg=beta_b, alpha_deg=alpha,
-                               **chunk)
-
-    rate_b, times_b = throughput(run_b, n, args.repeats)
-    res_b = float(last["b"].residual.max())
-    del last["b"]
-    print(f"(b) own alpha and heel height, N={n:,}: {rate_b:,.0f} solves/s (runs "
-          f"{', '.join(f'{t:.2f}' for t in times_b)} s), max KKT residual {res_b:.1e}",
-          flush=True)
-    rows.append([f"(b) every case its own alpha and heel height (and beta), N = {n:,}",
-                 f"{rate_b:,.0f} solves/s (median of {args.repeats}: "
-                 f"{np.median(times_b):.2f} s; max KKT residual {res_b:.0e})",
-                 ">= 100,000/s", "met" if rate_b >= 100_000 else "MISSED"])
+    rows.append(_throughput_row(
+        "(b) own alpha and heel height",
+        f"(b) every case its own alpha and heel height (and beta), N = {n:,}", 100_000,
+        n, args.repeats,
+        lambda k=n: solve_many(params, heel_height_cm=height[:k], beta_deg=beta_b[:k],
+                               alpha_deg=alpha[:k], **chunk)))
+    last = {}
     # (b') per-joint alpha per case (no target)
     ja = 10.0 ** rng.uniform(-1.0, 2.0, (n, len(params.joint_names)))
 

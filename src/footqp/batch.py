@@ -145,7 +145,7 @@ def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache) -> BatchK
     return BatchKKT(**out)
 
 
-def _column(name: str, value, n: int | None) -> np.ndarray:
+def _column(name: str, value) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim > 1:
         raise LoadCaseError(name, value, "must be a number or a 1-D array")
@@ -160,17 +160,17 @@ def _check_rows(name: str, bad: np.ndarray, values: np.ndarray, reason: str, off
 
 def _prepare_inputs(heel_height_cm, beta_deg, alpha_deg, heel_load, moment, joint_alpha_deg):
     cols = {
-        "heel_height_cm": _column("heel_height_cm", heel_height_cm, None),
-        "beta_deg": _column("beta_deg", beta_deg, None),
+        "heel_height_cm": _column("heel_height_cm", heel_height_cm),
+        "beta_deg": _column("beta_deg", beta_deg),
     }
     if joint_alpha_deg is None:
-        cols["alpha_deg"] = _column("alpha_deg", alpha_deg, None)
+        cols["alpha_deg"] = _column("alpha_deg", alpha_deg)
     if heel_load is not None and moment is not None:
         raise LoadCaseError("moment", "...", "give either heel_load or moment, not both")
     if heel_load is not None:
-        cols["heel_load"] = _column("heel_load", heel_load, None)
+        cols["heel_load"] = _column("heel_load", heel_load)
     if moment is not None:
-        cols["moment"] = _column("moment", moment, None)
+        cols["moment"] = _column("moment", moment)
     sizes = {k: v.size for k, v in cols.items() if v.ndim == 1}
     if joint_alpha_deg is not None:
         ja = np.asarray(joint_alpha_deg, dtype=float)
