@@ -30,6 +30,15 @@ FIGURES: dict[int, tuple[tuple[int, ...], tuple[int, ...]]] = {
 _MARKERS = ("o", "s", "^")
 
 
+def _save_png(fig, path) -> Path:
+    """Lay out ``fig`` and write it as a PNG (parent folders made); the path written."""
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120, format="png")
+    return out
+
+
 def _pyplot():
     try:
         import matplotlib
@@ -125,13 +134,9 @@ def plot_figure(
         axes[0].set_ylabel("load fraction R_j (of W)")
         suffix = "  (dashed: contact solution)" if contact else ""
         fig.suptitle(f"Salathe et al. (1986), Fig. {figure}: bilateral solution{suffix}")
-        fig.tight_layout()
-        out = Path(path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=120, format="png")
+        return _save_png(fig, path)
     finally:
         plt.close(fig)
-    return out
 
 
 def plot_paper_figures(

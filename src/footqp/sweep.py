@@ -1106,13 +1106,11 @@ def plot_sweep(table, x_column: str, out_png, *, max_points: int = 2000) -> Path
         ax.set_title(title, fontsize=10)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
-        fig.tight_layout()
-        path = Path(out_png)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120, format="png")
+        from .plotting import _save_png
+
+        return _save_png(fig, out_png)
     finally:
         plt.close(fig)
-    return path
 
 
 def _fmt(v) -> str:
