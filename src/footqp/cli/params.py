@@ -1,0 +1,124 @@
+"""``footqp params``: list and show parameter sets."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ._common import (
+    EXIT_OK,
+    _print_help,
+    command,
+)
+
+
+@command
+def _register_params(sub) -> None:
+    p = sub.add_parser(
+        "params",
+        help="list and show parameter sets",
+        description="List the packaged parameter sets, or show one with units and sources.",
+    )
+    p.set_defaults(func=_print_help(p))
+    psub = p.add_subparsers(title="params commands", metavar="{list,show}")
+    ls = psub.add_parser("list", help="names of the packaged parameter sets")
+    ls.set_defaults(func=_cmd_params_list)
+    show = psub.add_parser(
+        "show",
+        help="show a parameter set (table, or TOML with --toml)",
+        description="Show a parameter set: field, value, unit, source and whether the "
+        "value is INFERRED (not printed in the paper).  With --toml, write it as a TOML "
+        "file that `footqp reproduce --params FILE` loads back.",
+    )
+    show.add_argument("name", metavar="NAME", help="packaged set name or TOML file")
+    show.add_argument("--toml", action="store_true", help="print as TOML (loadable)")
+    show.set_defaults(func=_cmd_params_show)
+
+
+def _cmd_params_list(args: argparse.Namespace) -> int:
+    from ..parameters import available_parameter_sets, load_parameters
+
+    for name in available_parameter_sets():
+        citation = load_parameters(name).citation
+        print(f"{name}\t{citation}" if citation else name)
+    return EXIT_OK
+
+
+def _value_text(value) -> str:
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_value_text(v) for v in value) + "]"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def _value_lines(value) -> list[str]:
+    """A field's value as one or more lines (matrices one row a line)."""
+    if isinstance(value, dict):
+        return [f"{k} = {_value_text(v)}" for k, v in value.items()]
+    if isinstance(value, (list, tuple)) and value and isinstance(value[0], dict):
+        return [
+            f"{d.get('name', '?')}: rays {_value_text(d.get('rays'))}, "
+            f"x {_value_text(d.get('x_cm'))}, y {_value_text(d.get('y_cm'))}"
+            for d in value
+        ]
+    if isinstance(value, (list, tuple)) and value and isinstance(value[0], (list, tuple)):
+        return [_value_text(row) for row in value]
+    return [_value_text(value)]
+
+
+def _cmd_params_show(args: argparse.Namespace) -> int:
+    from ..parameters import FIELDS, load_parameters, parameters_to_toml
+
+    params = load_parameters(args.name)
+    if args.toml:
+        sys.stdout.write(parameters_to_toml(params))
+        return EXIT_OK
+    data = params.to_dict()
+    rows: list[tuple[str, list[str], str, str, str]] = []
+    for key, value in data.items():
+        if key in ("name", "citation", "notes"):
+            continue
+        doc = FIELDS.get(key)
+        rows.append(
+            (
+                key,
+                _value_lines(value),
+                doc.unit if doc else "",
+                "INFERRED" if doc and doc.inferred else "",
+                doc.source if doc else "",
+            )
+        )
+    # optional fields left unset: the reader still sees the rule used instead
+    for key, doc in FIELDS.items():
+        if key not in data:
+            rows.append(
+                (key, ["(not set)"], doc.unit, "INFERRED" if doc.inferred else "", doc.source)
+            )
+    print(f"parameter set {params.name!r}")
+    if params.citation:
+        print(f"citation: {params.citation}")
+    if params.notes:
+        print(f"notes: {params.notes}")
+    print()
+    header = ("field", ["value"], "unit", "", "source")
+    w_field = max(len(r[0]) for r in [header, *rows])
+    w_value = max(len(v) for r in [header, *rows] for v in r[1])
+    w_unit = max(len(r[2]) for r in [header, *rows])
+    w_inf = len("INFERRED")
+    for key, lines, unit, inferred, source in [header, *rows]:
+        first = (
+            f"{key:<{w_field}}  {lines[0]:<{w_value}}  {unit:<{w_unit}}  "
+            f"{inferred:<{w_inf}}  {source}"
+        )
+        print(first.rstrip())
+        for extra in lines[1:]:
+            print(f"{'':<{w_field}}  {extra}")
+        if key == "field":
+            print("-" * (w_field + w_value + w_unit + w_inf + 8 + len("source")))
+    print()
+    print("joints, in per-joint alpha order (LoadCase(alpha_deg={name: value}), "
+          "joint_alpha_deg_per_WL):")
+    print("  " + ", ".join(params.joint_names))
+    print("INFERRED: not printed in the paper; the value reproduces Table 1.")
+    return EXIT_OK
