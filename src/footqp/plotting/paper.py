@@ -16,6 +16,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from ._mpl import _pyplot, _save_png
+
 __all__ = ["FIGURES", "plot_figure", "plot_paper_figures"]
 
 #: Figure number -> (cases of panel a, cases of panel b), as in the paper.
@@ -28,28 +30,6 @@ FIGURES: dict[int, tuple[tuple[int, ...], tuple[int, ...]]] = {
 }
 
 _MARKERS = ("o", "s", "^")
-
-
-def _save_png(fig, path) -> Path:
-    """Lay out ``fig`` and write it as a PNG (parent folders made); the path written."""
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120, format="png")
-    return out
-
-
-def _pyplot():
-    try:
-        import matplotlib
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError(
-            'plotting needs matplotlib: pip install "footqp[plot]"'
-        ) from exc
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _by_case(results: Mapping[str, Any]) -> dict[int, Mapping[str, Any]]:
