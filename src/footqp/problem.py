@@ -43,6 +43,9 @@ class QuadraticProgram:
         Problem data; ``G`` may have zero rows.
     names
         Optional variable names, for messages only.
+    name
+        Optional problem name (kept by :meth:`to_qpsolvers` and by
+        :func:`footqp.export.save_problem`).
     """
 
     P: np.ndarray
@@ -53,6 +56,7 @@ class QuadraticProgram:
     h: np.ndarray
     lb: np.ndarray
     names: tuple[str, ...] = field(default=())
+    name: str = ""
 
     def __post_init__(self):
         n = np.shape(self.q)[0]
@@ -121,16 +125,22 @@ class QuadraticProgram:
     def objective(self, x: np.ndarray) -> float:
         return float(0.5 * x @ self.P @ x + self.q @ x)
 
-    def to_qpsolvers(self):
-        """The same problem as a ``qpsolvers.Problem`` (imports qpsolvers)."""
+    def to_qpsolvers(self, name: str | None = None):
+        """The same problem as a ``qpsolvers.Problem`` (imports qpsolvers).
+
+        ``name`` (default: this problem's :attr:`name`) is kept as the returned
+        problem's ``name`` attribute, as qpbenchmark's test sets name theirs.
+        """
         import qpsolvers
 
-        return qpsolvers.Problem(
+        problem = qpsolvers.Problem(
             P=np.array(self.P), q=np.array(self.q),
             G=np.array(self.G) if self.m_in else None,
             h=np.array(self.h) if self.m_in else None,
             A=np.array(self.A), b=np.array(self.b), lb=np.array(self.lb), ub=None,
         )
+        problem.name = self.name if name is None else str(name)
+        return problem
 
     def as_lcp(self) -> LinearComplementarityProblem:
         """The equivalent LCP ``w = M z + q >= 0, z >= 0, z'w = 0`` (monotone).
