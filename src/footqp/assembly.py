@@ -40,15 +40,19 @@ def ray_angles(params: FootParameters, heel_height_cm) -> np.ndarray:
     """
     h = np.asarray(heel_height_cm, dtype=float)
     span = params.head_x_cm - params.heel_x_cm
-    if params.heel_angle_rule == "tan":
-        return np.arctan(h[..., None] / span)
+    # The heel cannot rise above the heel-to-head distance under either rule (the
+    # foot would stand on its heads, vertical); the "tan" rule alone would accept any h.
     if np.any(h >= span.min()):
+        rule = ("sin(theta_j) = h / (x_0j - x_R) < 1" if params.heel_angle_rule == "sin"
+                else "tan rule: theta_j = atan(h / (x_0j - x_R)) < 45 deg")
         raise LoadCaseError(
             "heel_height_cm",
-            heel_height_cm,
-            f"must be below the heel-to-head distance {span.min():.3f} cm "
-            "(sin(theta_j) = h / (x_0j - x_R) <= 1)",
+            float(np.max(h)) if h.ndim else float(h),
+            f"must be below the heel-to-head distance {span.min():.3f} cm, the highest "
+            f"heel the foot can reach ({rule})",
         )
+    if params.heel_angle_rule == "tan":
+        return np.arctan(h[..., None] / span)
     return np.arcsin(h[..., None] / span)
 
 
@@ -69,15 +73,20 @@ def aponeurosis_constants(params: FootParameters) -> tuple[np.ndarray, np.ndarra
     return k, k * sc.length(params.windlass_lever_cm)
 
 
-def floor_offsets(params: FootParameters, beta_deg) -> np.ndarray:
-    """``Delta_j = z_j tan(beta)`` (eq. 3): the tilted floor under head ``j``.
+def floor_offsets(params: FootParameters, beta_deg, support_cm=None) -> np.ndarray:
+    """``Delta_j = z_j tan(beta) + s_j`` (eq. 3): the tilted floor under head ``j``,
+    raised by the support ``s_j`` under that head (``LoadCase.floor_offset_cm``).
 
-    ``beta_deg`` may be an array: the result then has a last axis of 5.
+    ``beta_deg`` may be an array and ``support_cm`` ``(..., 5)``: the result then
+    has a last axis of 5.
     """
     sc = Scales(params.total_load_N, params.foot_length_cm)
-    return sc.length(params.head_z_cm) * np.tan(np.deg2rad(np.asarray(beta_deg, float)))[
+    delta = sc.length(params.head_z_cm) * np.tan(np.deg2rad(np.asarray(beta_deg, float)))[
         ..., None
     ]
+    if support_cm is not None:
+        delta = delta + sc.length(support_cm)
+    return delta
 
 
 def contact_hessian(A, B, C, D, theta, stiffness, kinematics: str) -> np.ndarray:
@@ -140,8 +149,9 @@ class AssembledFoot:
         ``v_j = E_p delta_x_j A_p / (W l_pj)`` (eq. 30); ``v_j theta_j`` is the
         windlass pre-tension of band ``j`` (eq. 4).
     delta
-        ``Delta_j = z_j tan(beta)``, the imposed height of the floor under head ``j``
-        relative to head 1 (eq. 3).
+        ``Delta_j = z_j tan(beta) + s_j``, the imposed height of the floor under head
+        ``j`` relative to head 1 (eq. 3), ``s_j`` the support under head ``j``
+        (``case.floor_offset_cm``).
     force_map
         ``P`` with ``[V; U] = P [R; T]`` (eq. 5; without the ``R sin(theta)``
         term under ``"paper"`` kinematics).
@@ -228,7 +238,7 @@ def assemble(
     theta = ray_angles(params, case.heel_height_cm)
     arm = moment_arms(params, theta)
     stiffness, windlass = aponeurosis_constants(params)
-    delta = floor_offsets(params, case.beta_deg)
+    delta = floor_offsets(params, case.beta_deg, case.floor_offset_cm)
 
     P = np.zeros((2 * N_RAYS, 2 * N_RAYS))
     P[:N_RAYS, :N_RAYS] = np.diag(np.cos(theta))  # V = R cos(theta)

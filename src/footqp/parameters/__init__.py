@@ -57,16 +57,39 @@ def load_parameters(name_or_path: str | os.PathLike = "salathe1986") -> FootPara
     ParameterError
         Unknown name, unreadable file or invalid values (the message names the field).
     """
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise ParameterError(
+            "<name>", name_or_path, "must be a parameter set name or a path to a TOML file"
+        )
     text_name = os.fspath(name_or_path)
+    if isinstance(text_name, bytes):
+        text_name = os.fsdecode(text_name)
+    if not text_name.strip():
+        raise ParameterError(
+            "<name>", text_name,
+            f"is empty: give a packaged parameter set {list(available_parameter_sets())} "
+            "or a TOML file",
+        )
     if text_name in available_parameter_sets():
         text = resources.files(__name__).joinpath(text_name + ".toml").read_text("utf-8")
         return parameters_from_toml(text)
     path = Path(text_name)
     if path.suffix == ".toml" or path.exists():
+        if path.is_dir():
+            raise ParameterError("<file>", text_name, "is a directory, not a TOML file")
         try:
-            text = path.read_text("utf-8")
+            raw = path.read_bytes()
         except OSError as exc:
-            raise ParameterError("<file>", text_name, f"cannot be read ({exc})") from None
+            reason = exc.strerror or str(exc)
+            raise ParameterError("<file>", text_name, f"cannot be read ({reason})") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ParameterError(
+                "<file>", text_name,
+                f"is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}); "
+                "TOML files must be UTF-8",
+            ) from None
         return parameters_from_toml(text)
     raise ParameterError(
         "<name>",
@@ -77,6 +100,8 @@ def load_parameters(name_or_path: str | os.PathLike = "salathe1986") -> FootPara
 
 def parameters_from_toml(text: str) -> FootParameters:
     """Parse and validate a parameter set from TOML text."""
+    if not isinstance(text, str):
+        raise ParameterError("<toml>", type(text).__name__, "TOML text must be a str")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -133,6 +134,12 @@ _POSITIVE_SCALARS = (
     "aponeurosis_modulus_N_per_cm2",
 )
 _HEEL_RULES = ("sin", "tan")
+#: Coordinates and lengths within this many foot lengths L of the origin.
+_MAX_LENGTH_RATIO = 100.0
+#: Range of the non-dimensional aponeurosis stiffness k_j (eq. 29); the paper's is ~10.
+_STIFFNESS_RANGE = (1e-9, 1e9)
+#: Range of the bones' non-dimensional bending flexibility W L^2 / (E_0 I).
+_FLEXIBILITY_RANGE = (1e-12, 1e12)
 
 
 @dataclass(frozen=True)
@@ -160,34 +167,103 @@ class Joint:
         where = f"proximal_joints[{self.name!r}]"
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError(where + ".name", self.name, "must be a non-empty string")
-        rays = tuple(self.rays)
-        if not rays or any(
-            not isinstance(r, (int, np.integer)) or not 1 <= r <= N_RAYS for r in rays
+        rays = self.rays
+        if isinstance(rays, np.ndarray):
+            rays = rays.tolist()
+        if not _is_sequence(rays) or not rays or any(
+            not _is_integer(r) or not 1 <= r <= N_RAYS for r in rays
         ):
-            raise ParameterError(where + ".rays", self.rays, "rays must be integers 1..5")
+            raise ParameterError(
+                where + ".rays", self.rays, "must be a non-empty array of integers 1..5"
+            )
+        rays = tuple(int(r) for r in rays)
         if len(set(rays)) != len(rays):
             raise ParameterError(where + ".rays", self.rays, "a ray is listed twice")
         for attr in ("x_cm", "y_cm"):
-            vals = tuple(float(v) for v in np.atleast_1d(getattr(self, attr)))
+            raw = getattr(self, attr)
+            if _is_number(raw):  # one coordinate for a one-ray joint
+                raw = (raw,)
+            vals = _numbers(f"{where}.{attr}", raw, depth=1)
             if len(vals) != len(rays):
                 raise ParameterError(
                     f"{where}.{attr}",
-                    getattr(self, attr),
+                    raw,
                     f"needs one value per ray ({len(rays)}), got {len(vals)}",
                 )
             if not all(math.isfinite(v) for v in vals):
                 raise ParameterError(f"{where}.{attr}", vals, "must be finite")
-            object.__setattr__(self, attr, vals)
-        object.__setattr__(self, "rays", tuple(int(r) for r in rays))
+            object.__setattr__(self, attr, tuple(vals))
+        object.__setattr__(self, "rays", rays)
+
+
+# ------------------------------------------------------------ strict types
+# TOML and Python both have booleans that arithmetic would take for 0 and 1, and
+# strings that float() would parse: a parameter is a number only if it is one.
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_integer(value) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    return False
+
+
+def _is_sequence(value) -> bool:
+    return isinstance(value, (Sequence, np.ndarray)) and not isinstance(value, (str, bytes))
+
+
+def _describe_type(value) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "a boolean"
+    if isinstance(value, str):
+        return "a string"
+    if value is None:
+        return "empty"
+    if _is_sequence(value):
+        return "an array"
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, numbers.Integral):
+        return "an integer"
+    if isinstance(value, numbers.Real):
+        return "a number"
+    return f"of type {type(value).__name__}"
+
+
+def _numbers(name: str, value, depth: int, _at: str = "") -> list:
+    """``value`` as nested lists of floats, ``depth`` levels deep, every leaf a real number
+    (not a boolean, not a string)."""
+    where = f"entry {_at} " if _at else ""
+    if depth == 0:
+        if not _is_number(value):
+            raise ParameterError(
+                name, value, f"{where}must be a number, not {_describe_type(value)}"
+            )
+        return float(value)
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "iuf":
+            raise ParameterError(name, value.tolist(), f"must hold numbers (dtype {value.dtype})")
+        if value.ndim != depth:
+            raise ParameterError(
+                name, value.tolist(), f"must be a {depth}-D array, got {value.ndim}-D"
+            )
+        return value.astype(float).tolist()
+    if not _is_sequence(value):
+        what = "an array" if depth == 1 else f"a {depth}-D array (rows of numbers)"
+        raise ParameterError(name, value, f"{where}must be {what}, not {_describe_type(value)}")
+    return [_numbers(name, v, depth - 1, f"{_at}[{i}]") for i, v in enumerate(value)]
 
 
 def _frozen_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     if value is None:
         raise ParameterError(name, value, "is missing")
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(name, value, f"is not numeric ({exc})") from None
+    rows = _numbers(name, value, depth=len(shape))
+    if len(shape) == 2 and len({len(r) for r in rows}) > 1:
+        raise ParameterError(name, value, f"rows of different lengths (must be {shape})")
+    arr = np.array(rows, dtype=float)
     if arr.shape != shape:
         raise ParameterError(name, value, f"must have shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -196,30 +272,37 @@ def _frozen_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
-def _positive_scalar(name: str, value) -> float:
+def _finite_scalar(name: str, value) -> float:
     if value is None:
         raise ParameterError(name, value, "is missing")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "is not a number") from None
+    v = _numbers(name, value, depth=0)
     if not math.isfinite(v):
         raise ParameterError(name, value, "must be finite")
+    return v
+
+
+def _positive_scalar(name: str, value) -> float:
+    v = _finite_scalar(name, value)
     if v <= 0:
         raise ParameterError(name, value, "must be positive")
     return v
 
 
-def _finite_scalar(name: str, value) -> float:
-    if value is None:
-        raise ParameterError(name, value, "is missing")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "is not a number") from None
-    if not math.isfinite(v):
-        raise ParameterError(name, value, "must be finite")
-    return v
+def _culprit(candidates: Mapping[str, tuple[float, float]]) -> str:
+    """The field whose value is farthest, in decades, from the paper's (for messages)."""
+    def decades(item):
+        value, reference = item[1]
+        return abs(math.log10(abs(value) / reference)) if value != 0 else math.inf
+
+    return max(candidates.items(), key=decades)[0]
+
+
+def _text(name: str, value, *, empty: bool) -> str:
+    if not isinstance(value, str):
+        raise ParameterError(name, value, f"must be a string, not {_describe_type(value)}")
+    if not empty and not value:
+        raise ParameterError(name, value, "must be a non-empty string")
+    return value
 
 
 @dataclass(frozen=True)
@@ -264,8 +347,14 @@ class FootParameters:
     # ------------------------------------------------------------------ checks
     def __post_init__(self):
         set_ = object.__setattr__
-        if not isinstance(self.name, str) or not self.name:
-            raise ParameterError("name", self.name, "must be a non-empty string")
+        _text("name", self.name, empty=False)
+        _text("citation", self.citation, empty=True)
+        _text("notes", self.notes, empty=True)
+        _text("heel_angle_rule", self.heel_angle_rule, empty=False)
+        if self.heel_angle_rule not in _HEEL_RULES:
+            raise ParameterError(
+                "heel_angle_rule", self.heel_angle_rule, f"must be one of {_HEEL_RULES}"
+            )
         for f in _POSITIVE_SCALARS:
             set_(self, f, _positive_scalar(f, getattr(self, f)))
         set_(self, "talus_load_y_cm", _finite_scalar("talus_load_y_cm", self.talus_load_y_cm))
@@ -284,10 +373,7 @@ class FootParameters:
         self._check_joints()
         self._check_printed()
         self._check_alpha()
-        if self.heel_angle_rule not in _HEEL_RULES:
-            raise ParameterError(
-                "heel_angle_rule", self.heel_angle_rule, f"must be one of {_HEEL_RULES}"
-            )
+        self._check_magnitudes()
 
     def _check_signs(self):
         for f in (
@@ -351,6 +437,75 @@ class FootParameters:
                 f"ray {j + 1} (chord {chord[j]:.3f} cm needs curvature < {2 / chord[j]:.4f} /cm)",
             )
 
+    def _check_magnitudes(self):
+        """Keep the non-dimensional numbers of the model (lengths / L, eq. 29's k_j, the
+        bones' bending flexibility W L^2 / (E_0 I)) in a range where the QP data stay
+        finite and its certificate meaningful; the paper's foot is in the middle of it."""
+        L = self.foot_length_cm
+        for f in ("head_x_cm", "head_z_cm", "heel_x_cm", "talus_load_y_cm",
+                  "metatarsal_base_x_cm", "metatarsal_base_y_cm", "windlass_lever_cm",
+                  "aponeurosis_length_cm", "metatarsal_length_cm"):
+            v = getattr(self, f)
+            if v is not None and np.max(np.abs(v)) > _MAX_LENGTH_RATIO * L:
+                raise ParameterError(
+                    f, np.asarray(v).tolist(),
+                    f"lies more than {_MAX_LENGTH_RATIO:g} foot lengths "
+                    f"(foot_length_cm = {L:g}) from the origin: not a foot",
+                )
+        for j in self.proximal_joints:
+            for attr in ("x_cm", "y_cm"):
+                if max(abs(v) for v in getattr(j, attr)) > _MAX_LENGTH_RATIO * L:
+                    raise ParameterError(
+                        f"proximal_joints[{j.name!r}].{attr}", getattr(j, attr),
+                        f"lies more than {_MAX_LENGTH_RATIO:g} foot lengths "
+                        f"(foot_length_cm = {L:g}) from the origin: not a foot",
+                    )
+        W = self.total_load_N
+        with np.errstate(all="ignore"):
+            k = (self.aponeurosis_modulus_N_per_cm2 * self.aponeurosis_area_cm2 * L
+                 / (W * self.aponeurosis_lengths_cm))
+        lo, hi = _STIFFNESS_RANGE
+        if not np.all(np.isfinite(k)) or np.any(k < lo) or np.any(k > hi):
+            j = int(np.argmax(~np.isfinite(k) | (k < lo) | (k > hi)))
+            name = _culprit({
+                "aponeurosis_modulus_N_per_cm2": (self.aponeurosis_modulus_N_per_cm2, 2.5e4),
+                "aponeurosis_area_cm2": (self.aponeurosis_area_cm2[j], 0.1),
+                "total_load_N": (W, 350.0),
+                "foot_length_cm": (L, 24.9),
+            })
+            raise ParameterError(
+                name,
+                getattr(self, name).tolist() if name == "aponeurosis_area_cm2"
+                else getattr(self, name),
+                f"the aponeurosis stiffness of ray {j + 1}, k = E_p A_p L / (W l_p) (eq. 29, "
+                "from aponeurosis_modulus_N_per_cm2, aponeurosis_area_cm2, "
+                "aponeurosis_length_cm, foot_length_cm, total_load_N), must lie in "
+                f"[{lo:g}, {hi:g}] (the paper's foot: about 10); it is {k[j]:.3g}",
+            )
+        # Thinnest and thickest section of each bone, at the cuts: EI in N cm^2.
+        do, di = self.outer_diameter_cm, self.inner_diameter_cm
+        with np.errstate(all="ignore"):
+            ei = self.bone_modulus_Pa * 1e-4 * math.pi * (do**4 - di**4) / 64.0
+            flex = W * L**2 / ei
+        lo, hi = _FLEXIBILITY_RANGE
+        if not np.all(np.isfinite(flex)) or np.any(flex < lo) or np.any(flex > hi):
+            i, j = np.argwhere(~np.isfinite(flex) | (flex < lo) | (flex > hi))[0]
+            name = _culprit({
+                "bone_modulus_Pa": (self.bone_modulus_Pa, 18.5e9),
+                "outer_diameter_cm": (do[i, j], 1.2),
+                "total_load_N": (W, 350.0),
+                "foot_length_cm": (L, 24.9),
+            })
+            value = getattr(self, name)
+            raise ParameterError(
+                name,
+                value.tolist() if isinstance(value, np.ndarray) else value,
+                f"the bending flexibility W L^2 / (E_0 I) of ray {j + 1} at cut {i + 1} "
+                f"is {flex[i, j]:.3g} (from bone_modulus_Pa, outer_diameter_cm, "
+                "inner_diameter_cm, foot_length_cm, total_load_N); it must lie in "
+                f"[{lo:g}, {hi:g}] (the paper's foot: 0.6 to 4)",
+            )
+
     def _check_sections(self):
         s = self.cut_position_cm
         lb = self.metatarsal_length_cm
@@ -402,6 +557,25 @@ class FootParameters:
         dup = {n for n in names + base if (names + base).count(n) > 1}
         if dup:
             raise ParameterError("proximal_joints", names, f"duplicate joint names {sorted(dup)}")
+        # A proximal joint sits between the heel and the metatarsal head of each ray it
+        # carries, above the floor (p. 995, arrays A_x, A_y); outside, eqs. (9)-(11)
+        # would turn a head force into a moment of the wrong sign.
+        for joint in joints:
+            where = f"proximal_joints[{joint.name!r}]"
+            for r, x, y in zip(joint.rays, joint.x_cm, joint.y_cm, strict=True):
+                head = float(self.head_x_cm[r - 1])
+                if not self.heel_x_cm < x < head:
+                    raise ParameterError(
+                        f"{where}.x_cm", joint.x_cm,
+                        f"x = {x:g} cm on ray {r} must lie between the heel "
+                        f"(heel_x_cm = {self.heel_x_cm:g}) and head {r} "
+                        f"(head_x_cm = {head:g})",
+                    )
+                if y <= 0:
+                    raise ParameterError(
+                        f"{where}.y_cm", joint.y_cm,
+                        f"y = {y:g} cm on ray {r}: the joint must lie above the floor (> 0)",
+                    )
         object.__setattr__(self, "proximal_joints", joints)
 
     def _check_printed(self):
@@ -540,9 +714,6 @@ class FootParameters:
                 raise ParameterError(
                     f"proximal_joints[{i}]", j, "needs exactly the keys name, rays, x_cm, y_cm"
                 )
-            parsed.append(
-                Joint(name=j["name"], rays=tuple(j["rays"]), x_cm=tuple(j["x_cm"]),
-                      y_cm=tuple(j["y_cm"]))
-            )
+            parsed.append(Joint(name=j["name"], rays=j["rays"], x_cm=j["x_cm"], y_cm=j["y_cm"]))
         kwargs["proximal_joints"] = tuple(parsed)
         return cls(**kwargs)
