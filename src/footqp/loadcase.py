@@ -18,6 +18,11 @@ METATARSAL_MODELS = ("printed", "section")
 
 
 def _finite(name: str, value) -> float:
+    # bool is an int to Python and a string parses with float(): neither is a number here
+    if isinstance(value, (bool, np.bool_)):
+        raise LoadCaseError(name, value, "must be a number, not a boolean")
+    if isinstance(value, (str, bytes)):
+        raise LoadCaseError(name, value, "must be a number, not a string")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -164,7 +169,12 @@ def _alpha(alpha):
         if fv < 0:
             raise LoadCaseError("alpha_deg", alpha, "must be >= 0")
         return fv
-    vals = tuple(_finite("alpha_deg", v) for v in np.asarray(alpha, dtype=object).ravel())
+    if isinstance(alpha, (str, bytes)) or np.ndim(alpha) != 1:
+        raise LoadCaseError(
+            "alpha_deg", alpha,
+            "must be a number, a flat list (one per joint) or a mapping joint -> number",
+        )
+    vals = tuple(_finite("alpha_deg", v) for v in alpha)
     if any(v < 0 for v in vals):
         raise LoadCaseError("alpha_deg", alpha, "must be >= 0")
     return vals
