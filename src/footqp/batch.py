@@ -158,7 +158,8 @@ def _check_rows(name: str, bad: np.ndarray, values: np.ndarray, reason: str, off
         raise LoadCaseError(name, float(values[i]), f"row {offset + i}: {reason}")
 
 
-def _prepare_inputs(heel_height_cm, beta_deg, alpha_deg, heel_load, moment, joint_alpha_deg):
+def _prepare_inputs(heel_height_cm, beta_deg, alpha_deg, heel_load, moment, joint_alpha_deg,
+                    floor_offset_cm=None):
     cols = {
         "heel_height_cm": _column("heel_height_cm", heel_height_cm),
         "beta_deg": _column("beta_deg", beta_deg),
@@ -176,6 +177,13 @@ def _prepare_inputs(heel_height_cm, beta_deg, alpha_deg, heel_load, moment, join
         ja = np.asarray(joint_alpha_deg, dtype=float)
         if ja.ndim == 2:
             sizes["joint_alpha_deg"] = ja.shape[0]
+    if floor_offset_cm is not None:
+        fo = np.asarray(floor_offset_cm, dtype=float)
+        if fo.ndim not in (1, 2) or fo.shape[-1] != N_RAYS:
+            raise LoadCaseError("floor_offset_cm", fo.shape,
+                                "must be (5,) or (N, 5): one support height per head (cm)")
+        if fo.ndim == 2:
+            sizes["floor_offset_cm"] = fo.shape[0]
     n = max(sizes.values(), default=1)
     for k, s in sizes.items():
         if s != n:
@@ -193,6 +201,7 @@ def iter_solve_many(
     joint_alpha_deg=None,
     heel_load=None,
     moment=None,
+    floor_offset_cm=None,
     metatarsals: str = "flexible",
     kinematics: str = "paper",
     metatarsal_model: str = "printed",
@@ -219,8 +228,12 @@ def iter_solve_many(
     if not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     n, cols = _prepare_inputs(
-        heel_height_cm, beta_deg, alpha_deg, heel_load, moment, joint_alpha_deg
+        heel_height_cm, beta_deg, alpha_deg, heel_load, moment, joint_alpha_deg,
+        floor_offset_cm,
     )
+    offsets = None
+    if floor_offset_cm is not None:
+        offsets = np.broadcast_to(np.asarray(floor_offset_cm, dtype=float), (n, N_RAYS))
     names = params.joint_names
     if joint_alpha_deg is not None:
         ja = np.asarray(joint_alpha_deg, dtype=float)
@@ -301,7 +314,20 @@ def iter_solve_many(
             r0 = np.zeros(m)
 
         theta = ray_angles(params, h)
-        q = contact_linear(floor_offsets(params, beta), theta, k, v)
+        support = None
+        if offsets is not None:
+            support = np.asarray(offsets[sl], float)
+            bad = ~np.isfinite(support).all(axis=1)
+            first_bad = support[np.arange(m), np.argmax(~np.isfinite(support), axis=1)]
+            _check_rows("floor_offset_cm", bad, first_bad, "must be finite", start)
+            low = support.min(axis=1)
+            _check_rows("floor_offset_cm", low < 0, low,
+                        "a support height must be >= 0 (for a recess, raise the others)", start)
+            _check_rows("floor_offset_cm", low > 0, low,
+                        "a support under every head lifts the whole forefoot off the floor "
+                        "plane (see LoadCase.floor_offset_cm); give the heights above the "
+                        "lowest support (its value 0)", start)
+        q = contact_linear(floor_offsets(params, beta, support), theta, k, v)
         ones = np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
         if mode_moment:
             # heel down: theta = 0, so the moment arms are d_j = x_0j for every row
@@ -378,6 +404,9 @@ def solve_many(params: FootParameters, **kwargs) -> BatchSolution:
         joints of a case; ``joint_alpha_deg`` ``(N, J)`` or ``(J,)`` gives one per
         joint (``params.joint_names`` order).  ``heel_load`` / ``moment`` need the
         heel down.
+    floor_offset_cm
+        ``(N, 5)`` or ``(5,)``: support heights under the heads, cm, as
+        :class:`footqp.LoadCase` ``floor_offset_cm`` (each row ``>= 0``, lowest 0).
     metatarsals, kinematics, metatarsal_model
         Shared by the batch (group a mixed table by them).
     chunk_size

@@ -73,6 +73,28 @@ class PreparedFoot:
             self._entries[code] = entry
         return entry
 
+    def linear_term(self, *, beta_deg=None, floor_offset_cm=None) -> np.ndarray:
+        """``q`` of this foot's contact QP for another floor tilt and/or supports.
+
+        ``beta`` and the supports under the heads change only ``q`` (eq. 3:
+        ``Delta_j = z_j tan(beta) + s_j``), so ``solve_arrays(q=...)`` solves them
+        with this foot's cached KKT inverses.  The values are validated as in
+        :class:`footqp.LoadCase` (``None`` keeps the foot's own)::
+
+            x, res = fast.solve_arrays(q=fast.linear_term(floor_offset_cm=(0.2, 0, 0, 0, 0)))
+        """
+        from .assembly import contact_linear, floor_offsets
+
+        changes = {}
+        if beta_deg is not None:
+            changes["beta_deg"] = beta_deg
+        if floor_offset_cm is not None:
+            changes["floor_offset_cm"] = floor_offset_cm
+        case = self.foot.case.replace(**changes)
+        f = self.foot
+        delta = floor_offsets(f.params, case.beta_deg, case.floor_offset_cm)
+        return contact_linear(delta, f.theta, f.stiffness, f.windlass)
+
     def solve_arrays(self, q=None, b=None, h=None) -> tuple[np.ndarray, float]:
         """``(x, kkt_residual)`` for ``q, b, h`` (default: the foot's own).
 

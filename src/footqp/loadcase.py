@@ -10,7 +10,7 @@ import numpy as np
 
 from .errors import LoadCaseError
 
-__all__ = ["KINEMATICS", "METATARSALS", "METATARSAL_MODELS", "LoadCase"]
+__all__ = ["KINEMATICS", "METATARSALS", "METATARSAL_MODELS", "LoadCase", "check_floor_offsets"]
 
 KINEMATICS = ("paper", "exact")
 METATARSALS = ("flexible", "rigid")
@@ -66,6 +66,20 @@ class LoadCase:
     metatarsal_model
         ``"printed"`` (the paper's case-1 diagonals, reproduce Table 1) or
         ``"section"`` (quadrature of eqs. 6-8 over the section data).
+    floor_offset_cm
+        ``(s_1, ..., s_5)``: height of the support under head ``j`` (an insole, a
+        metatarsal pad, a lateral bar) above the floor plane, cm; default zeros.
+        It is added to the imposed floor height of eq. (3),
+        ``Delta_j = z_j tan(beta) + s_j``, so it changes only the linear term of
+        the contact QP.  Rule (see :func:`check_floor_offsets`): every value is
+        finite and ``>= 0``, and the lowest is 0 -- the floor plane is the plane
+        of the lowest support.  A support under *every* head (all ``s_j > 0``)
+        would lift the whole forefoot off the floor plane: with the heel down
+        that is a heel drop (the rays tilted backwards, ``theta_j < 0``), which
+        the model does not represent, and with the heel share prescribed or the
+        heel up the floor would simply rise to meet the heads (a uniform offset
+        changes nothing).  It is refused; give the offsets relative to the
+        lowest support.  A recess under one head is the other heads raised.
     """
 
     heel_height_cm: float = 0.0
@@ -76,6 +90,7 @@ class LoadCase:
     metatarsals: str = "flexible"
     kinematics: str = "paper"
     metatarsal_model: str = "printed"
+    floor_offset_cm: Sequence[float] = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -113,6 +128,7 @@ class LoadCase:
         if self.heel_load is None and self.moment is None and h == 0:
             set_(self, "heel_load", 0.0)
         set_(self, "alpha_deg", _alpha(self.alpha_deg))
+        set_(self, "floor_offset_cm", check_floor_offsets(self.floor_offset_cm))
         for name, allowed in (
             ("metatarsals", METATARSALS),
             ("kinematics", KINEMATICS),
@@ -141,16 +157,48 @@ class LoadCase:
             heel += f", heel share {self.heel_load:g}"
         a = self.alpha_deg
         alpha = f"alpha {a:g} deg/WL" if isinstance(a, float) else "per-joint alpha"
+        supports = ""
+        if any(self.floor_offset_cm):
+            supports = ", supports (" + ", ".join(f"{v:g}" for v in self.floor_offset_cm) + ") cm"
         return (
             f"{heel}, {self.metatarsals} metatarsals ({self.metatarsal_model}), {alpha}, "
-            f"beta {self.beta_deg:g} deg, {self.kinematics} kinematics"
+            f"beta {self.beta_deg:g} deg{supports}, {self.kinematics} kinematics"
         )
 
     def __hash__(self):
         a = self.alpha_deg
         key = tuple(sorted(a.items())) if isinstance(a, Mapping) else a
         return hash((self.heel_height_cm, self.heel_load, self.moment, self.beta_deg, key,
-                     self.metatarsals, self.kinematics, self.metatarsal_model))
+                     self.metatarsals, self.kinematics, self.metatarsal_model,
+                     self.floor_offset_cm))
+
+
+def check_floor_offsets(value, *, name: str = "floor_offset_cm") -> tuple[float, ...]:
+    """Validate supports under the heads: five finite values ``>= 0``, the lowest 0 (cm).
+
+    See :class:`LoadCase` (``floor_offset_cm``) for why a support under every head
+    is refused.  Returns the five values as a tuple of floats.
+    """
+    if isinstance(value, (str, bytes)) or np.ndim(value) != 1:
+        raise LoadCaseError(name, value, "must be five numbers, one per head (cm)")
+    vals = tuple(_finite(f"{name}[{j + 1}]", v) for j, v in enumerate(value))
+    if len(vals) != 5:
+        raise LoadCaseError(name, value, f"needs 5 values, one per head, got {len(vals)}")
+    if min(vals) < 0:
+        j = int(np.argmin(vals))
+        raise LoadCaseError(
+            name, list(vals), f"head {j + 1}: a support height must be >= 0 (for a recess "
+            "under a head, raise the others)",
+        )
+    if min(vals) > 0:
+        raise LoadCaseError(
+            name, list(vals),
+            f"a support under every head (lowest {min(vals):g} cm) lifts the whole forefoot "
+            "off the floor plane: with the heel down that is a heel drop the model does not "
+            "represent, and with a heel share prescribed it changes nothing (the floor rises "
+            "to meet the heads); give the heights above the lowest support (its value 0)",
+        )
+    return vals
 
 
 def _alpha(alpha):

@@ -70,6 +70,7 @@ def _load_case_from_args(args):
         "metatarsals": args.metatarsals,
         "metatarsal_model": args.metatarsal_model,
         "kinematics": args.kinematics,
+        "floor_offset_cm": getattr(args, "floor_offset_cm", None),
     }
     given = {k: v for k, v in fields.items() if v is not None}
     if args.case is not None:

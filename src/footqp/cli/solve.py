@@ -13,6 +13,19 @@ from ._common import (
 )
 
 
+def _floor_offsets(text: str) -> tuple[float, ...]:
+    """``s1,s2,s3,s4,s5`` -> five floats (validated further by LoadCase)."""
+    parts = [t.strip() for t in text.split(",")]
+    if len(parts) != 5:
+        raise argparse.ArgumentTypeError(
+            f"needs 5 comma-separated heights (heads 1..5, cm), got {len(parts)}: {text!r}"
+        )
+    try:
+        return tuple(float(t) for t in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from None
+
+
 @command
 def _register_solve(sub) -> None:
     p = sub.add_parser(
@@ -32,6 +45,9 @@ def _register_solve(sub) -> None:
     p.add_argument("--alpha-deg", type=float, metavar="A",
                    help="joint constant, degrees per W L, all joints (default: the case's, "
                    "or the parameter set's per-joint values)")
+    p.add_argument("--floor-offset-cm", type=_floor_offsets, metavar="S1,S2,S3,S4,S5",
+                   help="support heights under heads 1..5 above the floor plane, cm "
+                   "(each >= 0, the lowest 0), e.g. 0.3,0,0,0,0 for a pad under head 1")
     p.add_argument("--metatarsals", choices=("flexible", "rigid"))
     p.add_argument("--metatarsal-model", choices=("printed", "section"))
     p.add_argument("--kinematics", choices=("paper", "exact"))
