@@ -28,6 +28,7 @@ from ._common import (
     EXIT_ERROR,
     EXIT_MISSING_DEPENDENCY,
     EXIT_OK,
+    ArgumentParser,
     _print_help,
     command,
 )
@@ -35,7 +36,7 @@ from ._common import (
 __all__ = ["COMMANDS", "build_parser", "command", "main"]
 
 #: Subcommand modules, in the order they appear in ``footqp --help``.
-_COMMAND_MODULES = ("params", "reproduce", "solve", "solvers", "sweep", "export")
+_COMMAND_MODULES = ("params", "reproduce", "solve", "solvers", "sweep", "export", "plot")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name in _COMMAND_MODULES:
         importlib.import_module(f"{__name__}.{name}")
 
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="footqp",
         description="The foot model of Salathe, Arangio & Salathe (1986), "
         "J. Biomechanics 19(12), 989-1001.",
@@ -63,20 +64,29 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
 
     argparse takes a token starting with ``-`` for an option unless it is a plain
     negative number, so grid specs such as ``-5:5:0.1`` or ``-1,0,1`` are joined
-    to their flag first.
+    to the ``--flag`` just before them.  Every token is looked at in turn (a flag
+    without a value, such as ``--no-progress``, does not swallow the next flag);
+    after ``--`` nothing is changed.
     """
     out: list[str] = []
-    it = iter(argv)
-    for token in it:
+    tokens = list(argv)
+    i = 0
+    while i < len(tokens):
+        token = tokens[i]
+        if token == "--":
+            out.extend(tokens[i:])
+            break
+        nxt = tokens[i + 1] if i + 1 < len(tokens) else None
+        if (
+            token.startswith("--") and len(token) > 2 and "=" not in token
+            and nxt is not None and len(nxt) > 1 and nxt[0] == "-"
+            and (nxt[1].isdigit() or nxt[1] == ".")
+        ):
+            out.append(f"{token}={nxt}")
+            i += 2
+            continue
         out.append(token)
-        if token.startswith("--") and "=" not in token:
-            nxt = next(it, None)
-            if nxt is None:
-                break
-            if len(nxt) > 1 and nxt[0] == "-" and (nxt[1].isdigit() or nxt[1] == "."):
-                out[-1] = f"{token}={nxt}"
-            else:
-                out.append(nxt)
+        i += 1
     return out
 
 

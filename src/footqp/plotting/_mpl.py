@@ -44,6 +44,7 @@ def _save_png(fig, path, *, dpi: int = 120, tight: bool = True) -> Path:
     try:
         with os.fdopen(fd, "wb") as fh:
             fig.savefig(fh, dpi=dpi, format="png")
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a picture is for sharing
         os.replace(tmp, out)
     except BaseException:
         try:

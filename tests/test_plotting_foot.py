@@ -1,0 +1,160 @@
+"""The foot picture: what is drawn matches the solution it draws."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import footqp
+from footqp.cases import paper_case
+
+pytest.importorskip("matplotlib")
+
+from matplotlib.colors import to_rgba
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle
+
+from footqp.cli import main
+from footqp.plotting.foot import foot_figure
+
+
+@pytest.fixture(scope="module")
+def params():
+    return footqp.load_parameters("salathe1986")
+
+
+def _by_gid(fig, kind):
+    out = {}
+    for ax in fig.axes:
+        for a in (*ax.patches, *ax.lines):
+            gid = a.get_gid()
+            if gid and (gid == kind or gid.startswith(kind)):
+                out[gid] = (ax, a)
+    return out
+
+
+def _discs(ax):
+    return [p for p in ax.patches if isinstance(p, Circle)]
+
+
+def test_case24_discs_areas_and_the_lifted_head(params):
+    import matplotlib.pyplot as plt
+
+    sol = footqp.solve(params, paper_case(24))
+    assert sol.lifted_heads == (5,)
+    fig = foot_figure(sol)
+    try:
+        loads = _by_gid(fig, "load:")
+        lifted = _by_gid(fig, "lifted:")
+        assert set(loads) == {f"load:head{j}" for j in (1, 2, 3, 4)}
+        assert set(lifted) == {"lifted:head5"}
+        assert not _by_gid(fig, "pull:")
+        bottom = loads["load:head1"][0]
+        assert len(_discs(bottom)) == 5  # heel up: five heads, no heel disc
+        # disc area is proportional to R_j
+        areas = np.array([loads[f"load:head{j}"][1].get_radius() ** 2 for j in (1, 2, 3, 4)])
+        np.testing.assert_allclose(areas / areas[0], sol.R[:4] / sol.R[0], rtol=1e-12)
+        # the lifted head is hollow and its gap is written in mm
+        hollow = lifted["lifted:head5"][1]
+        assert to_rgba(hollow.get_facecolor())[3] == 0.0
+        texts = [t.get_text() for t in bottom.texts]
+        assert any(f"lifted {10 * sol.gap_cm[4]:.2f} mm" in t for t in texts)
+        # every band is taut in case 24: solid lines
+        bands = _by_gid(fig, "band:")
+        assert sorted(bands) == [f"band:{j}:taut" for j in range(1, 6)]
+        assert all(b.get_linestyle() == "-" for _, b in bands.values())
+    finally:
+        plt.close(fig)
+
+
+def test_side_view_geometry_is_the_models(params):
+    import matplotlib.pyplot as plt
+
+    from footqp.geometry import metatarsal_arcs
+
+    sol = footqp.solve(params, paper_case(24))
+    fig = foot_figure(sol)
+    try:
+        floors = _by_gid(fig, "floor:")
+        assert len(floors) == 5
+        arcs = metatarsal_arcs(params)
+        for j in range(5):
+            ax, line = floors[f"floor:{j + 1}"]
+            x, y = (np.asarray(v, float) for v in line.get_data())
+            # the floor passes through the head contact (x_0j, 0) at theta_j to x_j
+            slope = (y[1] - y[0]) / (x[1] - x[0])
+            assert slope == pytest.approx(math.tan(sol.foot.theta[j]), rel=1e-12)
+            assert np.interp(params.head_x_cm[j], x, y) == pytest.approx(0.0, abs=1e-12)
+            joints = [ln for ln in ax.lines if ln.get_gid() == f"joint:{j + 1}"]
+            xy = {(float(ln.get_xdata()[0]), float(ln.get_ydata()[0])) for ln in joints}
+            assert (params.metatarsal_base_x_cm[j], params.metatarsal_base_y_cm[j]) in xy
+            expected = 1 + sum(j + 1 in jt.rays for jt in params.proximal_joints)
+            assert len(xy) == expected
+            # the bone outline surrounds the arc's centre-line, base to head
+            bone = next(p for p in ax.patches if p.get_gid() == f"metatarsal:{j + 1}")
+            verts = bone.get_xy()
+            assert verts[:, 0].min() < arcs[j].base_cm[0] + 0.5
+            assert verts[:, 0].max() > arcs[j].head_cm[0] - 0.5
+    finally:
+        plt.close(fig)
+
+
+def test_compare_bilateral_draws_the_pull_in_red(params):
+    import matplotlib.pyplot as plt
+
+    sol = footqp.solve(params, paper_case(24))
+    bil = sol.bilateral()
+    assert bil.R[4] < 0
+    fig = foot_figure(sol, compare_bilateral=True)
+    try:
+        pulls = _by_gid(fig, "pull:")
+        assert set(pulls) == {"pull:head5"}
+        ax, disc = pulls["pull:head5"]
+        assert to_rgba(disc.get_edgecolor())[:3] == pytest.approx(to_rgba("#c0392b")[:3])
+        head1 = next(p for p in ax.patches if p.get_gid() == "load:head1")  # same panel
+        ratio = disc.get_radius() ** 2 / head1.get_radius() ** 2
+        assert ratio == pytest.approx(abs(bil.R[4]) / bil.R[0], rel=1e-12)
+        texts = " ".join(t.get_text() for t in ax.texts)
+        assert f"{bil.R[4]:.3f} W (pull)" in texts
+        # both panels: 2 x 5 floors, contact and bilateral
+        assert len([1 for a in fig.axes for ln in a.lines
+                    if (ln.get_gid() or "").startswith("floor:")]) == 10
+    finally:
+        plt.close(fig)
+
+
+def test_case3_slack_bands_dashed_and_heel_disc(params):
+    import matplotlib.pyplot as plt
+
+    sol = footqp.solve(params, paper_case(3))
+    assert sol.slack_bands == (4, 5)
+    fig = foot_figure(sol)
+    try:
+        bands = _by_gid(fig, "band:")
+        assert sorted(bands) == ["band:1:taut", "band:2:taut", "band:3:taut",
+                                 "band:4:slack", "band:5:slack"]
+        for gid, (_, line) in bands.items():
+            assert isinstance(line, Line2D)
+            assert (line.get_linestyle() == "--") == gid.endswith("slack")
+        heel = _by_gid(fig, "unloaded:heel")  # heel down, R0 = 0: hollow
+        assert len(heel) == 1
+        assert len(_discs(heel["unloaded:heel"][0])) == 6
+    finally:
+        plt.close(fig)
+
+
+def test_cli_plot_foot(tmp_path, capsys):
+    out = tmp_path / "pics" / "foot.png"
+    assert main(["plot", "foot", "--case", "24", "--compare", "bilateral",
+                 "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"wrote {out}" in capsys.readouterr().err
+    assert main(["plot", "foot", "--case", "3", "--out", str(tmp_path / "f.pdf")]) == 2
+    assert "PNG" in capsys.readouterr().err
+    assert main(["plot", "foot", "--case", "3", "--beta-deg", "90",
+                 "--out", str(tmp_path / "g.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("footqp: error:") and "beta_deg" in err
+    assert not (tmp_path / "g.png").exists()
