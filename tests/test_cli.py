@@ -106,7 +106,10 @@ def _reproduce_json(capsys, *extra) -> dict:
 
 
 def _check_layout(data: dict) -> None:
-    assert set(data) == {"cases", "matrices"}
+    assert set(data) >= {"cases", "matrices", "parameters", "parameters_sha256", "kinematics",
+                         "metatarsal_model", "units"}
+    assert set(data) <= {"cases", "matrices", "parameters", "parameters_sha256", "kinematics",
+                         "metatarsal_model", "units", "contact_solver"}
     assert [c["case"] for c in data["cases"]] == list(range(1, 29))
     for c in data["cases"]:
         b = c["bilateral"]
@@ -262,7 +265,7 @@ def test_reproduce_contact_hook_reaches_json_table_and_plots(tmp_path):
     results = reproduce_paper(contact_solver=fake)
     assert len(calls) == 28
     data = results_to_json(results)
-    assert set(data) == {"cases", "matrices"}
+    assert {"cases", "matrices", "kinematics", "metatarsal_model", "parameters"} <= set(data)
     assert all(c["contact"] == {"R": [0.2] * 5, "note": "fake"} for c in data["cases"])
     assert "ctc" in format_comparison(results)
     assert "contact" not in reproduce_paper(cases=[24])["cases"][0]

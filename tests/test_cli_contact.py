@@ -30,7 +30,7 @@ def test_solve_case_24_json(capsys, foot_params):
     ref = footqp.solve(foot_params, paper_case(24), solver="active-set")
     np.testing.assert_allclose(data["R"], ref.R, rtol=0, atol=1e-10)
     np.testing.assert_allclose(data["T"], ref.T, rtol=0, atol=1e-10)
-    assert max(data["residuals"].values()) <= 1e-10
+    assert max(data["residuals"][k] for k in ("primal", "dual", "complementarity")) <= 1e-10
 
 
 def test_solve_text_names_lifted_head_and_invalid_paper_solution(capsys):

@@ -19,6 +19,7 @@ into the stable JSON layout ``{"cases": [...], "matrices": {...}}``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -30,7 +31,8 @@ from .assembly import assemble
 from .cases import CASE_NUMBERS, paper_case, paper_cases, published_matrices
 from .formulation import solve_bilateral
 from .loadcase import LoadCase
-from .parameters import N_RAYS, FootParameters, load_parameters
+from .parameters import N_RAYS, FootParameters, load_parameters, parameters_to_toml
+from .solution import UNITS
 
 __all__ = [
     "ContactSolver",
@@ -88,6 +90,7 @@ def _case_entry(number, load_case, published_T, published_M, params, contact_sol
     if contact_solver is not None:
         contact = dict(contact_solver(params, load_case).as_dict())
         contact.pop("times", None)  # wall-clock times would make the output irreproducible
+        contact.pop("units", None)  # once, at the top level (JSON_UNITS)
         entry["contact"] = _plain(contact)
     return entry
 
@@ -198,6 +201,7 @@ def reproduce_paper(
     ]
     results: dict[str, Any] = {
         "parameters": foot.name,
+        "parameters_sha256": parameters_sha256(foot),
         "kinematics": kinematics,
         "metatarsal_model": metatarsal_model,
         "cases": entries,
@@ -205,6 +209,12 @@ def reproduce_paper(
     }
     results["summary"] = summary(results)
     return results
+
+
+def parameters_sha256(params: FootParameters) -> str:
+    """SHA-256 of the parameter set's canonical TOML: the same for the same numbers,
+    whether loaded by name or from a file."""
+    return hashlib.sha256(parameters_to_toml(params).encode("utf-8")).hexdigest()
 
 
 def summary(results: Mapping[str, Any]) -> dict[str, Any]:
@@ -227,12 +237,17 @@ def summary(results: Mapping[str, Any]) -> dict[str, Any]:
 def results_to_json(results: Mapping[str, Any]) -> dict[str, Any]:
     """The stable JSON layout (non-dimensional)::
 
-        {"cases": [{"case": 1, "bilateral": {"R": [5], "T": [5], "M": float},
+        {"parameters": "salathe1986", "parameters_sha256": "...",
+         "kinematics": "paper", "metatarsal_model": "printed",
+         "cases": [{"case": 1, "bilateral": {"R": [5], "T": [5], "M": float},
                     "published": {...}, "valid": bool, ...}, ...],
          "matrices": {"case1": {"A": 5x5, "B": 5x5, "C": 5x5, "D": 5x5},
-                      "case2": {...}}}
+                      "case2": {...}},
+         "units": {...}}
 
-    The matrices are the computed ones; cases carry ``"contact"`` when solved.
+    The first four keys say what was run (a saved file tells ``paper`` from
+    ``exact``); the matrices are the computed ones; cases carry ``"contact"``
+    when solved.
     """
     keep = ("case", "bilateral", "published", "difference", "valid", "invalid", "contact")
     cases = [{k: c[k] for k in keep if k in c} for c in results["cases"]]
@@ -240,7 +255,23 @@ def results_to_json(results: Mapping[str, Any]) -> dict[str, Any]:
         name: {k: entry["computed"][k] for k in _MATS}
         for name, entry in results["matrices"].items()
     }
-    return _plain({"cases": cases, "matrices": matrices})
+    out: dict[str, Any] = {
+        k: results[k]
+        for k in ("parameters", "parameters_sha256", "kinematics", "metatarsal_model",
+                  "contact_solver")
+        if k in results
+    }
+    out.update(cases=cases, matrices=matrices, units=dict(JSON_UNITS))
+    return _plain(out)
+
+
+#: Units of the keys of :func:`results_to_json`.
+JSON_UNITS: dict[str, str] = {
+    "bilateral.R, bilateral.T, published.T, difference.T": "W (fraction of the talus load)",
+    "bilateral.M, published.M, difference.M": "W L",
+    "matrices": "L / W (non-dimensional compliances A, B, C, D of eqs. 12-14)",
+    **{f"contact.{k}": v for k, v in UNITS.items()},
+}
 
 
 def results_to_json_text(results: Mapping[str, Any], *, indent: int | None = 2) -> str:

@@ -11,7 +11,46 @@ from .formulation import BilateralSolution, solve_bilateral
 from .parameters import N_RAYS
 from .problem import KKTResiduals
 
-__all__ = ["ContactSolution"]
+__all__ = ["UNITS", "ContactSolution"]
+
+#: The unit of every key of :meth:`ContactSolution.as_dict` (``footqp solve --json``):
+#: W is the load on the talus, L the foot length (``"scales"`` gives both).
+UNITS: dict[str, str] = {
+    "R": "W (fraction of the load on the talus)",
+    "T": "W",
+    "M": "W L",
+    "R0": "W",
+    "gap": "L (foot length)",
+    "slack": "L",
+    "gap_cm": "cm",
+    "slack_cm": "cm",
+    "floor.height": "L (rise of the floor plane at head 1)",
+    "floor.height_cm": "cm",
+    "floor.rotation": "rad (rotation of the floor about the heel contact)",
+    "floor.heel_gap": "L (height of the heel above the floor)",
+    "floor.heel_gap_cm": "cm",
+    "residuals": "1 (KKT residuals of the non-dimensional QP; *_scale: the data scales "
+                 "they are relative to when 'relative')",
+    "times": "s",
+    "bilateral.R": "W",
+    "bilateral.T": "W",
+    "bilateral.M": "W L",
+    "case": "LoadCase fields: heel_height_cm, floor_offset_cm in cm; beta_deg in degrees; "
+            "alpha_deg in degrees per W L; heel_load in W; moment in W L",
+    "scales.W_N": "N",
+    "scales.L_cm": "cm",
+}
+
+
+def case_dict(case) -> dict:
+    """Every field of the load case, JSON-ready."""
+    import dataclasses
+
+    out = {}
+    for f in dataclasses.fields(case):
+        v = getattr(case, f.name)
+        out[f.name] = list(v) if isinstance(v, tuple) else dict(v) if isinstance(v, dict) else v
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -211,3 +250,14 @@ class ContactSolution:
         if self.heel_unloaded:
             lines.append("  heel unloaded (R0 = 0)")
         return "\n".join(lines)
+        # Physical-unit companions of the lengths (the keys above are in units of L).
+        sc = self.foot.scales
+        out["gap_cm"] = self.gap_cm.tolist()
+        out["slack_cm"] = self.slack_cm.tolist()
+        out["floor"]["height_cm"] = (None if self.floor_height is None
+                                     else float(sc.length_cm(self.floor_height)))
+        out["floor"]["heel_gap_cm"] = (None if self.heel_gap is None
+                                       else float(sc.length_cm(self.heel_gap)))
+        out["case"] = case_dict(self.foot.case)
+        out["scales"] = {"W_N": float(sc.total_load_N), "L_cm": float(sc.foot_length_cm)}
+        out["units"] = dict(UNITS)

@@ -3,10 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
+import os
 import sys
 from collections.abc import Callable
 
-__all__ = ["COMMANDS", "EXIT_ERROR", "EXIT_MISSING_DEPENDENCY", "EXIT_OK", "command"]
+__all__ = [
+    "COMMANDS",
+    "EXIT_ERROR",
+    "EXIT_MISSING_DEPENDENCY",
+    "EXIT_OK",
+    "ArgumentParser",
+    "accuracy_arg",
+    "command",
+    "json_stdout",
+    "labelled_load_case",
+]
 
 Registrar = Callable[["argparse._SubParsersAction"], None]
 
@@ -32,50 +45,166 @@ def _print_help(parser: argparse.ArgumentParser) -> Callable[[argparse.Namespace
     return handler
 
 
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with footqp's error line: ``footqp: error: ...`` (exit 2), after the usage."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_ERROR, f"footqp: error: {message} (see `{self.prog} --help`)\n")
+
+
 def _add_params(p) -> None:
     p.add_argument("--params", default="salathe1986", metavar="FILE|NAME",
-                   help="parameter set name or TOML file (default: salathe1986)")
+                   help="parameter set: a packaged name (`footqp params list`) or a TOML "
+                   "file (`footqp params show NAME --toml`) (default: salathe1986)")
+
+
+#: Named --accuracy settings (footqp.solvers._base.ACCURACIES; not imported: the CLI
+#: stays light).  A number is a tolerance, at most this.
+ACCURACY_NAMES = ("low", "default", "high")
+MAX_TOLERANCE = 1e-3
+
+
+def accuracy_arg(text: str) -> str | float:
+    """``--accuracy``: low, default, high, or a tolerance in (0, 1e-3]."""
+    if text in ACCURACY_NAMES:
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not (math.isfinite(value) and 0.0 < value <= MAX_TOLERANCE):
+        raise argparse.ArgumentTypeError(
+            f"must be {', '.join(ACCURACY_NAMES)} or a tolerance in (0, 1e-3], "
+            f"not {text!r}"
+        )
+    return value
 
 
 def _add_params_and_solver(p) -> None:
     _add_params(p)
     p.add_argument("--solver", default="clarabel", metavar="NAME",
-                   help="backend (see `footqp solvers`; default clarabel)")
-    p.add_argument("--accuracy", default="default",
-                   help="low, default, high or a tolerance (iterative backends)")
+                   help="backend (`footqp solvers` lists them) (default: clarabel)")
+    p.add_argument("--accuracy", default="default", type=accuracy_arg,
+                   metavar="low|default|high|TOL",
+                   help="tolerance of iterative backends: low (1e-3), default (the "
+                   "backend's own), high (1e-9), or a number in (0, 1e-3], non-dimensional "
+                   "(default: default)")
     p.add_argument("--no-polish", action="store_true",
-                   help="keep the backend's own answer (certified at its tolerance)")
-    p.add_argument("--no-scale", action="store_true", help="hand the backend unscaled data")
+                   help="keep the backend's own answer, certified at its tolerance "
+                   "(default: polish it on its active set)")
+    p.add_argument("--no-scale", action="store_true",
+                   help="hand the backend unscaled data (default: Ruiz-equilibrated)")
     p.add_argument("--fallback", action="store_true",
-                   help="on failure, fall back to active-set, then lemke")
+                   help="on failure, fall back to active-set, then lemke (default: off)")
 
 
-def _accuracy(text: str):
+def _add_load_case_flags(p) -> None:
+    """The flags of one load case (``LoadCase`` fields), for ``solve``."""
+    p.add_argument("--case", type=int, metavar="N",
+                   help="start from case N of Table 1 (1..28); the flags below replace "
+                   "its fields (default: no case: give the fields)")
+    p.add_argument("--heel-height-cm", type=float, metavar="H",
+                   help="heel height h above the floor, cm (default: 0, heel down, or the "
+                   "case's)")
+    p.add_argument("--heel-load", type=float, metavar="F",
+                   help="heel share R0 in [0, 1), fraction of W (heel down only) (default: 0 "
+                   "with the heel down, unless --moment)")
+    p.add_argument("--moment", type=float, metavar="M",
+                   help="prescribe the talus moment M, in W L (heel down only); R0 follows "
+                   "(default: not prescribed)")
+    p.add_argument("--beta-deg", type=float, metavar="B",
+                   help="floor tilt beta in degrees, in (-45, 45); > 0 is supination "
+                   "(loads ray 5) (default: 0, or the case's)")
+    p.add_argument("--alpha-deg", type=float, metavar="A",
+                   help="joint constant alpha for all joints, degrees per W L; 0 = rigid "
+                   "joints (default: the case's, or the parameter set's per-joint values)")
+    p.add_argument("--metatarsals", choices=("flexible", "rigid"),
+                   help="flexible (beams, eqs. 6-8) or rigid metatarsal bones "
+                   "(default: flexible, or the case's)")
+    p.add_argument("--metatarsal-model", choices=("printed", "section"),
+                   help="bone compliance: the paper's printed case-1 diagonals, or "
+                   "quadrature of the section data (eqs. 6-8) (default: printed)")
+    p.add_argument("--kinematics", choices=("paper", "exact"),
+                   help="paper (reproduces Table 1) or exact (keeps the sin(theta) terms of "
+                   "eqs. 3 and 5; differs with the heel up) (default: paper)")
+
+
+def _accuracy(text):
+    """Kept for callers that pass the raw text (the parser now converts it)."""
+    return accuracy_arg(text) if isinstance(text, str) else text
+
+
+#: Fields of LoadCase that the heel state decides; a case fixes them together.
+_HEEL_FIELDS = ("heel_height_cm", "heel_load", "moment")
+
+
+def _flag(field: str) -> str:
+    return "--" + field.replace("_", "-")
+
+
+def labelled_load_case(args, params=None):
+    """The load case of the flags, and its label (``"case 24 with beta_deg = 0"``).
+
+    With ``--case N`` the flags given replace the case's fields.  The paper's heel
+    share 0 is the default of a heel-down case, not a choice: ``--moment`` or a raised
+    heel replaces it, and ``--heel-load`` replaces a prescribed moment.  Without a case,
+    a parameter set with no per-joint alpha needs ``--alpha-deg``.
+    """
+    import dataclasses
+
+    from ..cases import paper_case
+    from ..errors import LoadCaseError
+    from ..loadcase import LoadCase
+
+    names = [f.name for f in dataclasses.fields(LoadCase)]
+    given = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    number = getattr(args, "case", None)
+    if number is None:
+        if ("alpha_deg" not in given and params is not None
+                and params.joint_alpha_deg_per_WL is None):
+            raise LoadCaseError(
+                "alpha_deg", None,
+                "no load case: give --case N (a case of Table 1, 1..28) or --alpha-deg A "
+                f"(parameter set {params.name!r} has no per-joint alpha)",
+            )
+        return LoadCase(**given), None
+    base = paper_case(number)
+    merged = {n: getattr(base, n) for n in names}
+    if "moment" in given or given.get("heel_height_cm", 0.0) > 0:
+        merged["heel_load"] = None
+    if "heel_load" in given:
+        merged["moment"] = None
+    merged.update(given)
     try:
-        return float(text)
-    except ValueError:
-        return text
+        case = LoadCase(**merged)
+    except LoadCaseError as exc:
+        fixed = [n for n in _HEEL_FIELDS if n not in given and merged[n] is not None]
+        note = ""
+        if fixed:
+            note = (f" (--case {number} sets "
+                    + ", ".join(f"{n} = {_text(merged[n])}" for n in fixed)
+                    + "; give " + " / ".join(_flag(n) for n in fixed) + " to replace "
+                    + ("it)" if len(fixed) == 1 else "them)"))
+        raise LoadCaseError(exc.field, exc.value, exc.reason + note) from None
+    changed = [n for n in given if getattr(case, n) != getattr(base, n)]
+    label = f"case {number}"
+    if changed:
+        label += " with " + ", ".join(f"{n} = {_text(getattr(case, n))}" for n in changed)
+    return case, label
+
+
+def _text(value) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_text(v) for v in value) + ")"
+    return str(value)
 
 
 def _load_case_from_args(args):
-    from ..cases import paper_case
-    from ..loadcase import LoadCase
-
-    fields = {
-        "heel_height_cm": args.heel_height_cm,
-        "heel_load": args.heel_load,
-        "moment": args.moment,
-        "beta_deg": args.beta_deg,
-        "alpha_deg": args.alpha_deg,
-        "metatarsals": args.metatarsals,
-        "metatarsal_model": args.metatarsal_model,
-        "kinematics": args.kinematics,
-        "floor_offset_cm": getattr(args, "floor_offset_cm", None),
-    }
-    given = {k: v for k, v in fields.items() if v is not None}
-    if args.case is not None:
-        return paper_case(args.case).replace(**given)
-    return LoadCase(**given)
+    """The load case of the flags (see :func:`labelled_load_case`)."""
+    return labelled_load_case(args)[0]
 
 
 def _solve_kwargs(args) -> dict:
@@ -86,3 +215,44 @@ def _solve_kwargs(args) -> dict:
         "scale": not args.no_scale,
         "fallback": bool(args.fallback),
     }
+
+
+def _flush_c_stdio() -> None:
+    """Flush C-level stdio buffers (a backend's printf) before fd 1 changes hands."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # pragma: no cover - no libc (Windows)
+        pass
+
+
+@contextlib.contextmanager
+def json_stdout(enabled: bool = True):
+    """While computing for ``--json``, send everything written to stdout to stderr.
+
+    Backends print (HiGHS' banner, from C): Python's ``sys.stdout`` is redirected to
+    ``sys.stderr`` and file descriptor 1 to descriptor 2 (``os.dup2``), so even C-level
+    prints land on stderr; both are restored on exit, and the caller then prints the
+    JSON alone on stdout.
+    """
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    _flush_c_stdio()
+    try:
+        saved = os.dup(1)
+    except OSError:  # pragma: no cover - no fd 1 at all
+        saved = None
+    try:
+        if saved is not None:
+            os.dup2(2, 1)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stderr.flush()
+        _flush_c_stdio()
+        if saved is not None:
+            os.dup2(saved, 1)
+            os.close(saved)

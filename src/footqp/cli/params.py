@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 
 from ._common import (
     EXIT_OK,
@@ -30,8 +31,10 @@ def _register_params(sub) -> None:
         "value is INFERRED (not printed in the paper).  With --toml, write it as a TOML "
         "file that `footqp reproduce --params FILE` loads back.",
     )
-    show.add_argument("name", metavar="NAME", help="packaged set name or TOML file")
-    show.add_argument("--toml", action="store_true", help="print as TOML (loadable)")
+    show.add_argument("name", metavar="NAME",
+                      help="a packaged set name (`footqp params list`) or a TOML file")
+    show.add_argument("--toml", action="store_true",
+                      help="print as TOML, loadable with --params FILE (default: the table)")
     show.set_defaults(func=_cmd_params_show)
 
 
@@ -67,6 +70,15 @@ def _value_lines(value) -> list[str]:
     return [_value_text(value)]
 
 
+#: ``params show`` keeps every line shorter than this (sources and long values wrap).
+WIDTH = 99
+
+
+def _wrap(text: str, first: str, rest: str) -> list[str]:
+    return textwrap.wrap(text, width=WIDTH, initial_indent=first, subsequent_indent=rest,
+                         break_long_words=False, break_on_hyphens=False) or [first.rstrip()]
+
+
 def _cmd_params_show(args: argparse.Namespace) -> int:
     from ..parameters import FIELDS, load_parameters, parameters_to_toml
 
@@ -75,50 +87,37 @@ def _cmd_params_show(args: argparse.Namespace) -> int:
         sys.stdout.write(parameters_to_toml(params))
         return EXIT_OK
     data = params.to_dict()
-    rows: list[tuple[str, list[str], str, str, str]] = []
+    rows: list[tuple[str, list[str], str, bool, str]] = []
     for key, value in data.items():
         if key in ("name", "citation", "notes"):
             continue
         doc = FIELDS.get(key)
-        rows.append(
-            (
-                key,
-                _value_lines(value),
-                doc.unit if doc else "",
-                "INFERRED" if doc and doc.inferred else "",
-                doc.source if doc else "",
-            )
-        )
+        rows.append((key, _value_lines(value), doc.unit if doc else "",
+                     bool(doc and doc.inferred), doc.source if doc else ""))
     # optional fields left unset: the reader still sees the rule used instead
     for key, doc in FIELDS.items():
         if key not in data:
-            rows.append(
-                (key, ["(not set)"], doc.unit, "INFERRED" if doc.inferred else "", doc.source)
-            )
-    print(f"parameter set {params.name!r}")
+            rows.append((key, ["(not set)"], doc.unit, doc.inferred, doc.source))
+    lines = [f"parameter set {params.name!r}"]
     if params.citation:
-        print(f"citation: {params.citation}")
+        lines += _wrap(params.citation, "citation: ", "  ")
     if params.notes:
-        print(f"notes: {params.notes}")
-    print()
-    header = ("field", ["value"], "unit", "", "source")
-    w_field = max(len(r[0]) for r in [header, *rows])
-    w_value = max(len(v) for r in [header, *rows] for v in r[1])
-    w_unit = max(len(r[2]) for r in [header, *rows])
-    w_inf = len("INFERRED")
-    for key, lines, unit, inferred, source in [header, *rows]:
-        first = (
-            f"{key:<{w_field}}  {lines[0]:<{w_value}}  {unit:<{w_unit}}  "
-            f"{inferred:<{w_inf}}  {source}"
-        )
-        print(first.rstrip())
-        for extra in lines[1:]:
-            print(f"{'':<{w_field}}  {extra}")
-        if key == "field":
-            print("-" * (w_field + w_value + w_unit + w_inf + 8 + len("source")))
-    print()
-    print("joints, in per-joint alpha order (LoadCase(alpha_deg={name: value}), "
-          "joint_alpha_deg_per_WL):")
-    print("  " + ", ".join(params.joint_names))
-    print("INFERRED: not printed in the paper; the value reproduces Table 1.")
+        lines += _wrap(params.notes, "notes: ", "  ")
+    w_field = max(len(r[0]) for r in rows)
+    pad = " " * (w_field + 2)
+    lines += ["", f"{'field':<{w_field}}  value   (below: [unit], source; INFERRED = not "
+              "printed in the paper)", "-" * WIDTH]
+    for key, values, unit, inferred, source in rows:
+        tag = "  INFERRED" if inferred else ""
+        for i, value in enumerate(values):
+            first = f"{key:<{w_field}}  " if i == 0 else pad
+            wrapped = _wrap(value + (tag if i == 0 else ""), first, pad + "  ")
+            lines += wrapped
+        lines += _wrap(f"[{unit}] {source}", "      ", "        ")
+    lines += [""]
+    lines.append("joints, in per-joint alpha order (LoadCase(alpha_deg={name: value}), "
+                 "joint_alpha_deg_per_WL):")
+    lines += _wrap(", ".join(params.joint_names), "  ", "  ")
+    lines.append("INFERRED: not printed in the paper; the value reproduces Table 1.")
+    print("\n".join(line.rstrip() for line in lines))
     return EXIT_OK

@@ -6,10 +6,12 @@ import argparse
 
 from ._common import (
     EXIT_OK,
+    _add_load_case_flags,
     _add_params_and_solver,
-    _load_case_from_args,
     _solve_kwargs,
     command,
+    json_stdout,
+    labelled_load_case,
 )
 
 
@@ -33,26 +35,20 @@ def _register_solve(sub) -> None:
         help="solve one load case with R >= 0 and T >= 0 (contact as complementarity)",
         description="Solve one load case: heads may lift off (R_j >= 0) and aponeurosis "
         "bands may go slack (T_j >= 0).  The answer is polished on its active set and "
-        "certified by its KKT residuals; the paper's bilateral solution is shown beside it.",
+        "certified by its KKT residuals; the paper's bilateral solution is shown beside it.  "
+        "Give --case N (a case of Table 1; flags given with it replace its fields) or the "
+        "load case's fields (at least --alpha-deg, unless the parameter set has per-joint "
+        "values).  Forces are fractions of W, moments of W L.",
     )
-    p.add_argument("--case", type=int, metavar="N", help="a case of Table 1 (1..28)")
-    p.add_argument("--heel-height-cm", type=float, metavar="H", help="heel height (cm)")
-    p.add_argument("--heel-load", type=float, metavar="F",
-                   help="heel share R0 in [0, 1) (heel down only)")
-    p.add_argument("--moment", type=float, metavar="M",
-                   help="prescribe the talus moment M in W L (heel down only); R0 follows")
-    p.add_argument("--beta-deg", type=float, metavar="B", help="floor tilt (+ supination)")
-    p.add_argument("--alpha-deg", type=float, metavar="A",
-                   help="joint constant, degrees per W L, all joints (default: the case's, "
-                   "or the parameter set's per-joint values)")
+    _add_load_case_flags(p)
     p.add_argument("--floor-offset-cm", type=_floor_offsets, metavar="S1,S2,S3,S4,S5",
                    help="support heights under heads 1..5 above the floor plane, cm "
-                   "(each >= 0, the lowest 0), e.g. 0.3,0,0,0,0 for a pad under head 1")
-    p.add_argument("--metatarsals", choices=("flexible", "rigid"))
-    p.add_argument("--metatarsal-model", choices=("printed", "section"))
-    p.add_argument("--kinematics", choices=("paper", "exact"))
+                   "(each >= 0, the lowest 0), e.g. 0.3,0,0,0,0 for a pad under head 1 "
+                   "(default: 0,0,0,0,0)")
     _add_params_and_solver(p)
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (with a 'units' block and the full load "
+                   "case) instead of the table (default: the table)")
     p.set_defaults(func=_cmd_solve)
 
 
@@ -63,12 +59,16 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     from ..parameters import load_parameters
 
     params = load_parameters(args.params)
-    case = _load_case_from_args(args)
-    sol = solve(params, case, **_solve_kwargs(args))
+    case, label = labelled_load_case(args, params)
+    with json_stdout(args.json):
+        sol = solve(params, case, **_solve_kwargs(args))
+        data = sol.as_dict() if args.json else None
     if args.json:
-        print(json.dumps(sol.as_dict(), indent=2, allow_nan=False))
+        data["label"] = label if label is not None else case.describe()
+        data["parameters"] = params.name
+        print(json.dumps(data, indent=2, allow_nan=False))
         return EXIT_OK
-    title = f"case {args.case}: " if args.case is not None else ""
+    title = f"{label}: " if label is not None else ""
     print(title + sol.summary())
     bil = sol.bilateral()
     flags = ", ".join(

@@ -80,7 +80,8 @@ FIELDS: dict[str, FieldDoc] = {
     "bone_modulus_Pa": FieldDoc("Pa", "p. 995: 18.5e9 Pa", description="E_0, bone"),
     "aponeurosis_modulus_N_per_cm2": FieldDoc(
         "N/cm^2",
-        "p. 995: '2.5 x 10' N cm-' (exponent lost in print; 4 reproduces Table 1)",
+        "p. 995: E_p = 2.5 x 10^n N/cm^2, the exponent n illegible in print; "
+        "n = 4 (2.5e4 N/cm^2) reproduces Table 1",
         inferred=True,
         description="E_p, plantar aponeurosis",
     ),
