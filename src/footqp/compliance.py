@@ -67,6 +67,14 @@ class Compliance:
             object.__setattr__(self, name, m)
 
     @classmethod
+    def _trusted(cls, A, B, C, D) -> Compliance:
+        """From read-only 5 x 5 float arrays, without the copies and checks (internal:
+        :func:`footqp.assembly.assemble` builds them so)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(A=A, B=B, C=C, D=D)
+        return obj
+
+    @classmethod
     def zero(cls) -> Compliance:
         z = np.zeros((N_RAYS, N_RAYS))
         return cls(z, z, z, z)
