@@ -91,8 +91,25 @@ class BatchSolution:
         """Per case: ``"solved"`` or ``"solved-fallback"``."""
         return np.where(self.fallback, "solved-fallback", "solved")
 
-    def columns(self) -> dict[str, np.ndarray]:
-        """Result columns for a table: R1..R5, T1..T5, M, R0, gap1..5, slack1..5, ..."""
+    def columns(self, scale) -> dict[str, np.ndarray]:
+        """Result columns for a table, each in the unit its name says.
+
+        ``R1..R5``, ``T1..T5``, ``R0`` (forces / W), ``M`` (moment / W L), then
+        ``gap1_cm..gap5_cm``, ``slack1_cm..slack5_cm``, ``floor_height_cm`` (rise of
+        the floor plane at head 1; NaN when the moment is given),
+        ``floor_rotation_rad`` (rotation of the floor about the heel contact, the
+        multiplier of the moment equality ``sum (d_j - x_R) R_j = M - x_R``: a
+        length over a length, a small angle in radians; NaN unless the moment is
+        given), ``heel_gap_cm`` (NaN unless the moment is given), ``kkt_residual``
+        (non-dimensional) and ``status`` (the units of ``footqp.sweep.UNITS``).
+
+        Parameters
+        ----------
+        scale
+            The foot length ``L`` for the lengths: a :class:`~footqp.FootParameters`,
+            a :class:`~footqp.units.Scales` or ``L`` in cm.
+        """
+        length_cm = float(getattr(scale, "foot_length_cm", scale))
         out: dict[str, np.ndarray] = {}
         for name in ("R", "T"):
             for j in range(N_RAYS):
@@ -101,9 +118,11 @@ class BatchSolution:
         out["R0"] = self.R0
         for name in ("gap", "slack"):
             for j in range(N_RAYS):
-                out[f"{name}{j + 1}"] = getattr(self, name)[:, j]
-        out["floor"] = self.floor
-        out["heel_gap"] = self.heel_gap
+                out[f"{name}{j + 1}_cm"] = getattr(self, name)[:, j] * length_cm
+        moment_given = ~np.isnan(self.heel_gap)
+        out["floor_height_cm"] = np.where(moment_given, np.nan, self.floor * length_cm)
+        out["floor_rotation_rad"] = np.where(moment_given, self.floor, np.nan)
+        out["heel_gap_cm"] = self.heel_gap * length_cm
         out["kkt_residual"] = self.residual
         out["status"] = self.status
         return out

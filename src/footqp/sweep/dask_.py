@@ -1,0 +1,127 @@
+"""The distributed part of a sweep: checking workers and scheduler, the Dask client.
+
+With ``workers=N`` a ``distributed.LocalCluster`` of ``N`` single-threaded
+processes is started (``N`` at most the cores this process may use); with
+``scheduler=ADDRESS`` the blocks go to that scheduler.  Blocks are submitted
+as tasks of :func:`footqp.sweep.blocks.solve_block` with a bounded window of
+tasks in flight, and their results are written in the input order, so the
+output equals a serial run's.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections import deque
+from collections.abc import Callable, Iterable
+
+from .errors import SweepError
+
+__all__ = ["CONNECT_TIMEOUT_S", "available_cores", "check_scheduler", "check_workers",
+           "dask_client", "run_distributed"]
+
+DASK_HINT = 'a distributed sweep needs dask.distributed: pip install "footqp[dask]"'
+#: Seconds to wait for a scheduler before giving up.
+CONNECT_TIMEOUT_S = 10.0
+_PROTOCOLS = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
+_HOST_PORT = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
+
+
+def available_cores() -> int:
+    """Cores this process may run on (``os.sched_getaffinity``, else ``os.cpu_count``)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def check_workers(workers) -> int:
+    """A number of local workers: a positive integer, at most :func:`available_cores`."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise SweepError(f"workers must be a positive integer, got {workers!r}")
+    cores = available_cores()
+    if workers > cores:
+        raise SweepError(
+            f"workers = {workers}: this process may use {cores} cores "
+            f"(os.sched_getaffinity); each worker is a single-threaded process, so more "
+            f"workers than cores only compete for them and multiply the memory used"
+        )
+    return workers
+
+
+def check_scheduler(address) -> str:
+    """A Dask scheduler address: ``[PROTOCOL://]HOST:PORT`` with a known protocol."""
+    if not isinstance(address, str):
+        raise SweepError(f"scheduler address must be text, got {address!r}")
+    text = address.strip()
+    if not text:
+        raise SweepError("scheduler address is empty: give HOST:PORT or tcp://HOST:PORT")
+    rest = text
+    if "://" in text:
+        proto, rest = text.split("://", 1)
+        if proto.lower() not in _PROTOCOLS:
+            raise SweepError(f"scheduler address {address!r}: unknown protocol {proto!r} "
+                             f"(known: {', '.join(_PROTOCOLS)})")
+        if proto.lower() == "inproc":
+            return text
+    m = _HOST_PORT.match(rest)
+    if m is None or not 0 < int(m.group(2)) < 65536:
+        raise SweepError(f"scheduler address {address!r}: expected [PROTOCOL://]HOST:PORT "
+                         "with a port in 1..65535")
+    return text
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError as exc:
+        raise ImportError(DASK_HINT) from exc
+    return distributed
+
+
+def dask_client(scheduler: str | None, workers: int | None):
+    """``(client, cluster)``: a client of ``scheduler`` or of a new LocalCluster."""
+    distributed = _distributed()
+    if scheduler is not None:
+        try:
+            return distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S), None
+        except (OSError, TimeoutError) as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise SweepError(f"cannot reach the Dask scheduler at {scheduler!r} within "
+                             f"{CONNECT_TIMEOUT_S:g} s: {first}") from None
+    cluster = distributed.LocalCluster(
+        n_workers=int(workers), threads_per_worker=1, processes=True,
+        dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},  # any free port
+    )
+    try:
+        return distributed.Client(cluster), cluster
+    except BaseException:
+        cluster.close()
+        raise
+
+
+def run_distributed(client, task: Callable, params, blocks: Iterable, emit: Callable,
+                    task_args: tuple = ()) -> int:
+    """Submit ``task(params, block, start, *task_args)`` per block; ``emit`` results in order.
+
+    At most ``2 * workers + 1`` tasks are in flight (bounded memory); on an error
+    or an interruption the tasks still running are cancelled.  Returns the
+    number of worker threads.
+    """
+    n_workers = int(sum(client.nthreads().values())) or 1
+    remote_params = client.scatter(params, broadcast=True)
+    window: deque = deque()
+    try:
+        for start, block in blocks:
+            fut = client.submit(task, remote_params, block, start, *task_args, pure=False)
+            window.append((block, fut))
+            while len(window) > 2 * n_workers + 1:
+                b, f = window.popleft()
+                emit(b, f.result())
+        while window:
+            b, f = window.popleft()
+            emit(b, f.result())
+    finally:
+        if window:
+            client.cancel([f for _, f in window])
+    return n_workers

@@ -1,0 +1,360 @@
+"""``run_sweep``: solve a table of load cases block by block and write it atomically.
+
+The order of events: every argument is checked (output path, format, the size
+of the table, workers, scheduler, plot column) before anything is solved or
+written; blocks are solved (:mod:`footqp.sweep.blocks`, locally or as Dask
+tasks) and appended to a temporary file beside the output; on success the file
+is renamed into place, on an error or an interruption it is kept as
+``<out>.partial`` with the rows solved (the error message says so).  SIGTERM is
+handled like SIGINT (main thread only): the writer is closed (a Parquet file
+gets its footer) and :class:`~footqp.sweep.SweepInterrupted` is raised.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import FootqpError
+from ..parameters import N_RAYS, FootParameters
+from .blocks import Source, row_exception, solve_block
+from .columns import CATEGORICAL_COLUMNS, NUMERIC_COLUMNS, is_joint_column, result_columns
+from .dask_ import check_scheduler, check_workers, dask_client, run_distributed
+from .errors import SweepError, SweepInterrupted
+from .tables import table_format
+from .writers import TableWriter, check_target
+
+__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_ROWS", "MAX_CHUNK", "PLOT_SUFFIXES", "SweepSummary",
+           "run_sweep"]
+
+#: Load cases per solved (and written) block.
+DEFAULT_CHUNK = 8192
+#: Largest block (memory ~ 2 kB per row in flight).
+MAX_CHUNK = 1_000_000
+#: Most rows a sweep may have unless ``max_rows`` says otherwise.
+DEFAULT_MAX_ROWS = 10**9
+#: Image types ``plot`` writes.
+PLOT_SUFFIXES = (".png",)
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What :func:`run_sweep` did."""
+
+    rows: int
+    out: str | None
+    fmt: str
+    elapsed_s: float
+    groups: dict[str, int] = field(default_factory=dict)
+    fallback: int = 0
+    max_kkt_residual: float = 0.0
+    workers: int | None = None
+    plot: str | None = None
+
+    def __str__(self) -> str:
+        where = self.out if self.out is not None else "stdout"
+        text = (f"{self.rows} load cases -> {where} ({self.fmt}) in {self.elapsed_s:.2f} s; "
+                f"max KKT residual {self.max_kkt_residual:.1e}")
+        if self.fallback:
+            text += f"; {self.fallback} by the fallback QP"
+        if self.workers:
+            text += f"; {self.workers} dask workers"
+        if self.plot:
+            text += f"; plot {self.plot}"
+        return text
+
+
+def _same_file(a, b) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(os.fspath(a)) == os.path.abspath(os.fspath(b))
+
+
+def _numeric_inputs(names) -> list[str]:
+    return [k for k in names if k in NUMERIC_COLUMNS or is_joint_column(k)]
+
+
+def _varies(v: np.ndarray) -> bool:
+    if v.size < 2:
+        return False
+    finite = v[~np.isnan(v)]
+    return bool(finite.size and (finite.size < v.size or np.any(finite != finite[0])))
+
+
+def _plot_x(source: Source, columns, plot_x: str | None) -> str:
+    """The x column of the plot, checked before anything is solved."""
+    numeric = _numeric_inputs(source.names)
+    if plot_x is not None:
+        if plot_x not in numeric:
+            what = ("a categorical input" if plot_x in CATEGORICAL_COLUMNS
+                    else "a result column" if plot_x in result_columns()
+                    else "not a column of this sweep")
+            raise SweepError(f"plot_x {plot_x!r} is {what}; the x axis is a numeric input: "
+                             f"{numeric}")
+        return plot_x
+    for k in numeric:
+        if source.shape is not None:
+            if source.shape.get(k, 1) > 1:
+                return k
+        elif k in columns and _varies(np.asarray(source.block(0, source.n)[k], float)):
+            return k
+    raise SweepError("nothing to plot against: no numeric input varies (give plot_x)")
+
+
+def _blocks(source: Source, chunk: int):
+    for start in range(0, source.n, chunk):
+        yield start, source.block(start, min(source.n, start + chunk))
+
+
+class _Signals:
+    """SIGTERM raises like SIGINT while a sweep runs; both ignored during cleanup."""
+
+    def __init__(self):
+        self.active = threading.current_thread() is threading.main_thread()
+        self._saved: dict[int, object] = {}
+
+    def _raise(self, signum, _frame):
+        raise _Signalled(signum)
+
+    def __enter__(self):
+        if self.active:
+            self._saved[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._raise)
+        return self
+
+    def quiet(self) -> None:
+        """Ignore SIGINT and SIGTERM (while the partial file is being finished)."""
+        if self.active:
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._saved.setdefault(s, signal.getsignal(s))
+                signal.signal(s, signal.SIG_IGN)
+
+    def __exit__(self, *exc):
+        for s, h in self._saved.items():
+            signal.signal(s, h)
+        return False
+
+
+class _Signalled(KeyboardInterrupt):
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def run_sweep(
+    params: FootParameters,
+    columns,
+    *,
+    out: str | os.PathLike | None = None,
+    fmt: str | None = None,
+    chunk_size: int = DEFAULT_CHUNK,
+    progress: bool | None = None,
+    plot: str | os.PathLike | None = None,
+    plot_x: str | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    max_rows: int = DEFAULT_MAX_ROWS,
+    inputs=(),
+    csv_engine: str | None = None,
+) -> SweepSummary:
+    """Solve every load case of a table and write one output row per case, atomically.
+
+    Parameters
+    ----------
+    params
+        The foot.
+    columns
+        Input columns: a :class:`~footqp.sweep.GridTable`, a mapping column ->
+        array (or scalar, broadcast), e.g. from
+        :func:`~footqp.sweep.read_cases_table`, or a DataFrame.  Unknown columns
+        are an error; missing ones take their defaults.
+    out
+        Output file (``None``: CSV on stdout, streamed).  Written to a temporary
+        file beside it and renamed into place on success: an existing file is
+        untouched until then.  On an error the rows solved are kept in
+        ``<out>.partial``.
+    fmt
+        ``"csv"`` or ``"parquet"``; ``None`` from the suffix of ``out``.
+    chunk_size
+        Rows per block: solved, then written, together (memory ~ 2 kB per row;
+        at most :data:`MAX_CHUNK`).
+    progress
+        tqdm progress bar on stderr: ``None`` = when stderr is a terminal.
+    plot, plot_x
+        Write :func:`footqp.plotting.sweep.plot_sweep` of the result to this PNG,
+        against the numeric input ``plot_x`` (default: the first one that
+        varies).  Keeps the inputs and ``R0..R5`` in memory (~100 bytes per row).
+    scheduler, workers
+        Solve the blocks as dask tasks on ``distributed.Client(scheduler)``
+        (``[PROTOCOL://]HOST:PORT``) or on a ``LocalCluster`` of ``workers``
+        single-threaded processes (at most the cores available); the output is
+        the same, byte for byte, as without.
+    max_rows
+        Refuse a table of more rows (default 10^9), before anything runs.
+    inputs
+        Files the sweep reads (the output may not be one of them); a table from
+        :func:`~footqp.sweep.read_cases_table` adds its own file.
+    csv_engine
+        ``"pyarrow"`` or ``"stdlib"`` for CSV output (default: pyarrow when
+        installed).
+
+    Returns
+    -------
+    SweepSummary
+
+    Raises
+    ------
+    LoadCaseError, InfeasibleLoadError, IndeterminateError, SolverError
+        A bad row: the message names it (``data row 438``, 1-based; with its
+        line for a CSV table) and its column (also ``exc.row``, ``exc.column``),
+        and where the rows before it are kept (``exc.partial``).
+    SweepError
+        Bad ``fmt`` / ``out`` / ``workers`` / ``scheduler`` / ``plot_x`` /
+        ``max_rows``, or a table larger than ``max_rows``.
+    SweepInterrupted
+        SIGINT or SIGTERM: ``exc.partial`` holds the rows solved.
+    ImportError
+        An optional dependency is missing (the message names the extra).
+    """
+    t0 = time.perf_counter()
+    if not isinstance(params, FootParameters):
+        raise TypeError(f"params must be FootParameters, got {type(params).__name__}")
+    if (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
+            or not 1 <= chunk_size <= MAX_CHUNK):
+        raise SweepError(f"chunk_size must be an integer in 1..{MAX_CHUNK}, got {chunk_size!r}")
+    if isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer)) or max_rows < 1:
+        raise SweepError(f"max_rows must be a positive integer, got {max_rows!r}")
+    if scheduler is not None and workers is not None:
+        raise SweepError("give either a dask scheduler address or a number of workers, not both")
+    if workers is not None:
+        check_workers(workers)
+    if scheduler is not None:
+        scheduler = check_scheduler(scheduler)
+    fmt = table_format(out, fmt)
+    if fmt == "parquet" and out is None:
+        raise SweepError("a Parquet table needs an output file (out)")
+    read = [os.fspath(p) for p in inputs]
+    if getattr(columns, "path", None) is not None:
+        read.append(os.fspath(columns.path))
+    if out is not None:
+        check_target(out)
+        for p in read:
+            if _same_file(out, p):
+                raise SweepError(f"output {os.fspath(out)!r} is an input of this sweep "
+                                 f"({p!r}): writing it would destroy the input")
+    if plot is not None:
+        if os.path.splitext(os.fspath(plot))[1].lower() not in PLOT_SUFFIXES:
+            raise SweepError(f"plot {os.fspath(plot)!r}: the plot is written as "
+                             f"{' or '.join(PLOT_SUFFIXES)}")
+        for p in [*read, *([out] if out is not None else [])]:
+            if _same_file(plot, p):
+                raise SweepError(f"plot {os.fspath(plot)!r} is also the file {p!r}")
+    source = Source(params, columns)
+    if source.n > max_rows:
+        sizes = (" = " + " x ".join(f"{v} {k}" for k, v in source.shape.items())
+                 if source.shape else "")
+        raise SweepError(f"the sweep has {source.n:,} rows{sizes}, more than max_rows = "
+                         f"{max_rows:,}: narrow the grid or raise the limit (--max-rows)")
+    if plot is not None:
+        plot_x = _plot_x(source, columns, plot_x)
+        from ..plotting import _pyplot
+
+        _pyplot()  # fail before solving if matplotlib is missing
+    elif plot_x is not None:
+        _plot_x(source, columns, plot_x)
+    names = [*source.names, *result_columns()]
+    keep: list[dict] | None = [] if plot is not None else None
+    groups: dict[str, int] = {}
+    stats = {"fallback": 0, "residual": 0.0}
+    n_workers = None
+    enabled = sys.stderr.isatty() if progress is None else bool(progress)
+    with _Signals() as sig:
+        from tqdm import tqdm
+
+        bar = tqdm(total=source.n, disable=not enabled, file=sys.stderr, unit="rows",
+                   unit_scale=True, desc="sweep", mininterval=0.2, dynamic_ncols=True)
+        writer = None
+        client = cluster = None
+        try:
+            writer = TableWriter(out, fmt, names, csv_engine=csv_engine,
+                                 metadata={"footqp.parameters": params.name})
+
+            def emit(block, result):
+                res, n_ok, err, counts = result
+                cols = {k: v[:n_ok] for k, v in block.items()}
+                cols.update(res)
+                writer.write(cols)
+                for k, c in counts.items():
+                    groups[k] = groups.get(k, 0) + c
+                if n_ok:
+                    stats["fallback"] += int(np.sum(res["status"] != "solved"))
+                    stats["residual"] = max(stats["residual"],
+                                            float(np.max(res["kkt_residual"])))
+                if keep is not None:
+                    keep.append({k: cols[k] for k in (*source.names, "R0",
+                                                      *(f"R{j + 1}" for j in range(N_RAYS)))})
+                bar.update(n_ok)
+                if err is not None:
+                    raise row_exception(err, source.where(err["index"]))
+
+            blocks = _blocks(source, int(chunk_size))
+            if scheduler is None and workers is None:
+                for start, block in blocks:
+                    emit(block, solve_block(params, block, start, source.joint_columns))
+            else:
+                client, cluster = dask_client(scheduler, workers)
+                n_workers = run_distributed(client, solve_block, params, blocks, emit,
+                                            (source.joint_columns,))
+            bar.close()
+            written = writer.commit()
+        except BaseException as exc:
+            sig.quiet()
+            bar.close()
+            partial = writer.abort() if writer is not None else None
+            _close(client, cluster)
+            client = cluster = None
+            rows = writer.rows if writer is not None else 0
+            if isinstance(exc, KeyboardInterrupt):
+                signum = getattr(exc, "signum", signal.SIGINT)
+                raise SweepInterrupted(signum, rows, partial) from None
+            if isinstance(exc, FootqpError) and exc.args:
+                exc.partial = partial  # type: ignore[attr-defined]
+                if partial is not None:
+                    note = f" [the {rows} rows solved before it are in {partial}]"
+                elif out is None and rows:
+                    note = f" [the {rows} rows before it were written to stdout]"
+                else:
+                    note = " [no output written]" if out is not None else ""
+                exc.args = (str(exc.args[0]) + note, *exc.args[1:])
+            raise
+        finally:
+            _close(client, cluster)
+    plot_path = None
+    if plot is not None:
+        from ..plotting.sweep import plot_sweep
+
+        table = {k: np.concatenate([p[k] for p in keep]) if keep else np.empty(0)
+                 for k in (keep[0] if keep else {})}
+        plot_path = os.fspath(plot_sweep(table, plot_x, plot))
+    return SweepSummary(
+        rows=writer.rows, out=written, fmt=fmt,
+        elapsed_s=time.perf_counter() - t0, groups=groups, fallback=stats["fallback"],
+        max_kkt_residual=stats["residual"], workers=n_workers, plot=plot_path,
+    )
+
+
+def _close(client, cluster) -> None:
+    with contextlib.suppress(Exception):
+        if client is not None:
+            client.close()
+    with contextlib.suppress(Exception):
+        if cluster is not None:
+            cluster.close()
+

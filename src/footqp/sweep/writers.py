@@ -1,0 +1,258 @@
+"""Atomic table writers: CSV (stdlib, or pyarrow when installed) and Parquet (pyarrow).
+
+A writer to a file writes to a temporary file beside the target (same
+directory, so the rename is atomic) and touches the target only in
+:meth:`TableWriter.commit`, which renames the finished file into place.
+:meth:`TableWriter.abort` keeps what was written as ``<out>.partial`` (a valid,
+closed file: a Parquet footer is written) or removes the temporary file when
+nothing was written.  CSV to stdout is streamed (no file to protect).
+
+CSV is plain: the header is the column names, numbers are written so that they
+read back to the same double, NaN is an empty cell.  Parquet stores each
+column's unit in its field metadata (``unit``) and all of them, as JSON, in the
+schema metadata under ``footqp.units``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import secrets
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .columns import CATEGORICAL_COLUMNS, unit_of
+from .errors import SweepError
+from .tables import PARQUET_HINT
+
+__all__ = ["TableWriter", "partial_path"]
+
+_STRINGS = {*CATEGORICAL_COLUMNS, "status"}
+
+
+def partial_path(out) -> str:
+    """Where a failed or interrupted run keeps its rows: ``<out>.partial``."""
+    return os.fspath(out) + ".partial"
+
+
+def _have_pyarrow() -> bool:
+    try:
+        import pyarrow.csv  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def check_target(out) -> Path:
+    """An output path that can be written: its directory exists, it is not a directory."""
+    path = Path(os.fspath(out))
+    if path.is_dir():
+        raise SweepError(f"output {os.fspath(out)!r} is a directory")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise SweepError(f"output {os.fspath(out)!r}: directory {os.fspath(parent)!r} does "
+                         "not exist")
+    if not os.access(parent, os.W_OK):
+        raise SweepError(f"output {os.fspath(out)!r}: directory {os.fspath(parent)!r} is not "
+                         "writable")
+    return path
+
+
+def _open_temp(path: Path):
+    """A new file beside ``path`` (created exclusively, mode 0666 less the umask)."""
+    for _ in range(100):
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:  # pragma: no cover - 32 random bits
+            continue
+        return tmp, os.fdopen(fd, "wb")
+    raise SweepError(f"cannot create a temporary file beside {os.fspath(path)!r}")
+
+
+class TableWriter:
+    """Appends blocks of rows to one CSV or Parquet table, one schema throughout.
+
+    Parameters
+    ----------
+    out
+        Target file, or ``None`` for CSV on stdout.
+    fmt
+        ``"csv"`` or ``"parquet"``.
+    names
+        Column names, in order; categoricals and ``status`` are text, the rest
+        float64.
+    csv_engine
+        ``"pyarrow"`` (fast; the default when pyarrow is installed) or
+        ``"stdlib"``.
+    metadata
+        Extra Parquet schema metadata (``str -> str``).
+    """
+
+    def __init__(self, out, fmt: str, names: Sequence[str], *, csv_engine: str | None = None,
+                 metadata: Mapping[str, str] | None = None):
+        self.names = list(names)
+        self.fmt = fmt
+        self.rows = 0
+        self.target = None if out is None else check_target(out)
+        self.tmp: Path | None = None
+        self._fh = None
+        self._w = None
+        self._done = False
+        self._strings = [k in _STRINGS for k in self.names]
+        if fmt == "parquet":
+            if out is None:
+                raise SweepError("a Parquet table needs an output file (out)")
+            try:
+                import pyarrow as pa
+                import pyarrow.parquet as pq
+            except ImportError as exc:
+                raise ImportError(PARQUET_HINT) from exc
+            self._pa = pa
+            self.schema = self._schema(pa, metadata)
+            self.tmp, self._fh = _open_temp(self.target)
+            try:
+                self._w = pq.ParquetWriter(self._fh, self.schema)
+            except BaseException:
+                self._discard()
+                raise
+            return
+        engine = csv_engine or ("pyarrow" if _have_pyarrow() else "stdlib")
+        if engine not in ("pyarrow", "stdlib"):
+            raise SweepError(f"csv_engine {engine!r}: must be 'pyarrow' or 'stdlib'")
+        self.engine = engine
+        if out is None:
+            sys.stdout.flush()
+            self._sink = sys.stdout.buffer
+        else:
+            self.tmp, self._fh = _open_temp(self.target)
+            self._sink = self._fh
+        # the header by hand: unquoted on every pyarrow version, the same for both engines
+        self._sink.write((",".join(self.names) + "\n").encode())
+        if engine == "pyarrow":
+            import pyarrow as pa
+            import pyarrow.csv as pcsv
+
+            self._pa = pa
+            self.schema = self._schema(pa, None)
+            self._w = pcsv.CSVWriter(
+                self._sink, self.schema,
+                write_options=pcsv.WriteOptions(include_header=False, quoting_style="none"),
+            )
+
+    def _schema(self, pa, metadata):
+        fields = [
+            pa.field(k, pa.string() if s else pa.float64(), metadata={"unit": unit_of(k)})
+            for k, s in zip(self.names, self._strings, strict=True)
+        ]
+        meta = {"footqp.units": json.dumps({k: unit_of(k) for k in self.names})}
+        meta.update(metadata or {})
+        return pa.schema(fields, metadata=meta)
+
+    # ------------------------------------------------------------------ write
+    def write(self, columns: Mapping[str, np.ndarray]) -> None:
+        """Append rows (every column of :attr:`names`, equal lengths)."""
+        if self._done:
+            raise SweepError("the table writer is closed")
+        m = len(columns[self.names[0]]) if self.names else 0
+        if self._w is not None:  # pyarrow: Parquet, or CSV
+            pa = self._pa
+            arrays = []
+            for k, s in zip(self.names, self._strings, strict=True):
+                v = columns[k]
+                if s:
+                    arrays.append(pa.array(np.asarray(v, dtype=object), type=pa.string()))
+                else:  # NaN -> null: an empty CSV cell
+                    arrays.append(pa.array(np.asarray(v, dtype=float), type=pa.float64(),
+                                           from_pandas=True))
+            table = pa.Table.from_arrays(arrays, schema=self.schema)
+            if m or self.fmt == "csv":
+                self._w.write_table(table)
+        elif m:
+            self._write_stdlib(columns, m)
+        self.rows += m
+
+    def _write_stdlib(self, columns, m: int) -> None:
+        texts = []
+        for k, s in zip(self.names, self._strings, strict=True):
+            v = columns[k]
+            if s:
+                texts.append([str(x) for x in v])
+            else:
+                texts.append(["" if x != x else repr(x) for x in np.asarray(v, float).tolist()])
+        buf = _StrBuffer()
+        rows = zip(*texts, strict=True)
+        csv.writer(buf, lineterminator="\n", quoting=csv.QUOTE_MINIMAL).writerows(rows)
+        self._sink.write(buf.getvalue().encode())
+
+    # ------------------------------------------------------------------ finish
+    def _close(self) -> None:
+        if self._done:
+            return
+        self._done = True
+        try:
+            if self._w is not None:
+                self._w.close()
+        finally:
+            if self._fh is not None:
+                self._fh.flush()
+                os.fsync(self._fh.fileno())
+                self._fh.close()
+            else:
+                sys.stdout.flush()
+
+    def commit(self) -> str | None:
+        """Finish the table and rename it into place; returns the target (``None``: stdout)."""
+        self._close()
+        if self.tmp is None:
+            return None
+        os.replace(self.tmp, self.target)
+        self.tmp = None
+        return os.fspath(self.target)
+
+    def abort(self) -> str | None:
+        """Finish what was written: keep it as ``<out>.partial`` if any row was written.
+
+        Returns the partial file, or ``None`` (nothing kept, or stdout).
+        """
+        try:
+            self._close()
+        except BaseException:
+            self._discard()
+            raise
+        if self.tmp is None:
+            return None
+        if self.rows == 0:
+            self._discard()
+            return None
+        partial = partial_path(self.target)
+        os.replace(self.tmp, partial)
+        self.tmp = None
+        return partial
+
+    def _discard(self) -> None:
+        if self._fh is not None and not self._fh.closed:
+            self._fh.close()
+        if self.tmp is not None:
+            try:
+                os.unlink(self.tmp)
+            except FileNotFoundError:  # pragma: no cover
+                pass
+            self.tmp = None
+
+
+class _StrBuffer:
+    """A minimal text sink for csv.writer (faster than io.StringIO for many rows)."""
+
+    def __init__(self):
+        self._parts: list[str] = []
+
+    def write(self, s: str) -> None:
+        self._parts.append(s)
+
+    def getvalue(self) -> str:
+        return "".join(self._parts)
