@@ -41,6 +41,9 @@ _EXPORTS = {
     "ContactSolution": "footqp.solution",
     "available_solvers": "footqp.solvers",
     "solve_qp": "footqp.solvers",
+    "cvxpy_block": "footqp.embed",
+    "jacobian": "footqp.sensitivity",
+    "Jacobian": "footqp.sensitivity",
 }
 
 __all__ = [*sorted(_EXPORTS), "__version__"]
