@@ -1,0 +1,254 @@
+"""The cvxpy building block: DPP, the same answer as footqp.solve, derivatives, composition."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import footqp
+from footqp.embed import GRADIENT_OPTIONS, BlockError, UnknownParameterError, cvxpy_block
+from footqp.errors import SolverError
+
+cp = pytest.importorskip("cvxpy")
+
+CASES = {
+    "case12 heel down": footqp.paper_case(12),
+    "case24 heel up": footqp.paper_case(24),
+    "heel share": footqp.LoadCase(heel_load=0.2, alpha_deg=3.0, beta_deg=1.0),
+    "moment": footqp.LoadCase(moment=0.5, alpha_deg=1.0, beta_deg=-1.0),
+    "exact section": footqp.LoadCase(heel_height_cm=6.0, kinematics="exact",
+                                     metatarsal_model="section", alpha_deg=2.0),
+}
+HAS_OFFSETS = "floor_offset_cm" in footqp.LoadCase.__dataclass_fields__
+
+
+@pytest.fixture(scope="module")
+def params():
+    return footqp.load_parameters("salathe1986")
+
+
+@pytest.mark.parametrize("label", list(CASES))
+def test_block_equals_footqp_solve(params, label):
+    case = CASES[label]
+    block = cvxpy_block(params, case)
+    prob = block.problem()
+    assert prob.is_dpp() and prob is block.problem()
+    ref = footqp.solve(params, case)
+    sol = block.solve()
+    assert sol.residuals.max <= 1e-10
+    np.testing.assert_allclose(sol.x, ref.x, rtol=0, atol=1e-7)
+    np.testing.assert_allclose([sol.M, sol.R0], [ref.M, ref.R0], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(sol.gap, ref.gap, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(sol.slack, ref.slack, rtol=0, atol=1e-7)
+    assert sol.lifted_heads == ref.lifted_heads and sol.slack_bands == ref.slack_bands
+    # the expressions read the same values; the energy is the QP's objective
+    x = np.concatenate([block.R.value, block.T.value])
+    qp = ref.foot.contact_problem
+    assert abs(block.energy.value - qp.objective(x)) <= 1e-12
+    assert abs(float(block.M.value) - (ref.foot.arm @ block.R.value
+                                      + ref.foot.heel_arm * float(block.R0.value))) <= 1e-12
+    np.testing.assert_allclose(x, ref.x, rtol=0, atol=1e-4)  # cvxpy's own answer
+
+
+@pytest.mark.parametrize("label", list(CASES))
+def test_hessian_by_joint_parts_is_the_foots(params, label):
+    """sum_i alpha_i L_i'L_i + L_b'L_b is the assembled Hessian (eq. 12 is linear in alpha)."""
+    block = cvxpy_block(params, CASES[label])
+    H = block._bone_factor.T @ block._bone_factor
+    for name, L in zip(params.joint_names, block._joint_factors, strict=True):
+        H = H + math.radians(block.parameters[f"joint_alpha_deg:{name}"].value) * (L.T @ L)
+    Hf = block.foot.hessian
+    assert np.abs(H - Hf).max() <= 1e-13 * np.abs(Hf).max()
+
+
+def test_parameters_resolve_without_recompiling(params):
+    case = CASES["heel share"]
+    block = cvxpy_block(params, case)
+    prob = block.problem()
+    block.solve()
+    compiled = getattr(getattr(prob, "_cache", None), "param_prog", None)
+    changes = {"beta_deg": -1.5, "heel_load": 0.35,
+               "alpha_deg": {"metatarsal_base_5": 0.5, "talonavicular": 6.0}}
+    new_case = case.replace(beta_deg=-1.5, heel_load=0.35,
+                            alpha_deg=(3.0,) * 4 + (0.5,) + (3.0,) * 4 + (6.0,))
+    if HAS_OFFSETS:
+        changes["floor_offset_cm"] = [0.0, 0.1, 0.0, 0.05, 0.3]
+        new_case = new_case.replace(floor_offset_cm=(0.0, 0.1, 0.0, 0.05, 0.3))
+    sol = block.set(**changes).solve()
+    if compiled is not None:  # cvxpy kept its compiled (DPP) program
+        assert prob._cache.param_prog is compiled
+    ref = footqp.solve(params, new_case)
+    np.testing.assert_allclose(sol.x, ref.x, rtol=0, atol=1e-7)
+    assert sol.foot.case == block.load_case()
+
+
+def test_solution_certifies_the_current_parameters(params):
+    """After a Parameter change without a re-solve the certified answer is the new case's."""
+    block = cvxpy_block(params, CASES["heel share"])
+    with pytest.raises(SolverError, match="not solved"):
+        block.solution()
+    block.solve()
+    block.set(beta_deg=2.5)
+    sol = block.solution()
+    ref = footqp.solve(params, CASES["heel share"].replace(beta_deg=2.5))
+    np.testing.assert_allclose(sol.x, ref.x, rtol=0, atol=1e-12)
+    assert sol.polish_change > 1e-3  # cvxpy's stale values were only the active-set guess
+    with pytest.raises(SolverError, match="differs from the certified"):
+        block.solution(max_change=1e-6)
+
+
+def _foam(block, c):
+    """Springs of compliance c_j (non-dimensional) under the heads."""
+    cj = cp.Parameter(5, nonneg=True, value=np.asarray(c, float))
+    return cj, block.compose(energy=0.5 * cp.sum(cp.multiply(cj, cp.square(block.R))))
+
+
+@pytest.mark.parametrize("label", ["case12 heel down", "moment", "case24 heel up"])
+def test_foot_on_foam_composes(params, label):
+    """block.energy + sum c_j R_j^2 / 2 equals footqp.solve_qp with H + diag(c, 0)."""
+    from footqp.problem import QuadraticProgram, kkt_residuals
+    from footqp.solvers.polish import polish
+
+    block = cvxpy_block(params, CASES[label])
+    cj, prob = _foam(block, np.zeros(5))
+    assert prob.is_dpp()
+    qp0 = block.foot.contact_problem
+    foot_alone = footqp.solve(params, CASES[label])
+    sc = block.foot.scales
+    for c_cm_per_N in ([0.0] * 5, [2e-3] * 5, [1e-3, 5e-3, 2e-3, 1e-2, 4e-3]):
+        c = sc.compliance(c_cm_per_N)
+        cj.value = c
+        prob.solve(solver="CLARABEL", tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+        assert prob.status == "optimal"
+        P = np.array(qp0.P)
+        P[:5, :5] += np.diag(c)
+        qp = QuadraticProgram(P=P, q=qp0.q, A=qp0.A, b=qp0.b, G=qp0.G, h=qp0.h, lb=qp0.lb)
+        res = footqp.solve_qp(qp, "active-set")
+        x, y, z, w, _, _ = polish(qp, res)
+        assert kkt_residuals(qp, x, y, z, w).max <= 1e-12
+        np.testing.assert_allclose(block.R.value, x[:5], rtol=0, atol=1e-7)
+        np.testing.assert_allclose(block.T.value, x[5:], rtol=0, atol=1e-7)
+        assert abs(float(cp.sum(block.R).value) - x[:5].sum()) <= 1e-9
+    # the foot-alone solution is still there (cvxpy keeps it with block.problem())
+    block.solve()
+    cj.value = 10 * np.asarray(c)
+    prob.solve(solver="CLARABEL")
+    np.testing.assert_allclose(block.solution().x, foot_alone.x, rtol=0, atol=1e-12)
+
+
+def _central(params, case, output, change, h):
+    """Central difference of ``output(footqp.solve(...))`` along ``change(case, t)``."""
+    up = output(footqp.solve(params, change(case, h)))
+    down = output(footqp.solve(params, change(case, -h)))
+    return (up - down) / (2 * h)
+
+
+@pytest.mark.parametrize("label", ["heel share", "moment"])
+def test_backward_matches_central_differences(params, label):
+    pytest.importorskip("diffcp")
+    case = CASES[label]
+    if HAS_OFFSETS:
+        case = case.replace(floor_offset_cm=(0.0, 0.05, 0.02, 0.04, 0.03))
+    block = cvxpy_block(params, case)
+    prob = block.problem()
+    ref = footqp.solve(params, case)
+    # a smooth point: strict complementarity (every force or its gap clearly positive)
+    assert np.minimum(ref.x, np.concatenate([ref.gap, ref.slack])).max() == 0.0
+    # ... by more than the steps below move them (h = 1e-6 times derivatives of order 1-10)
+    assert np.maximum(ref.x, np.concatenate([ref.gap, ref.slack])).min() > 5e-5
+    prob.solve(**GRADIENT_OPTIONS)
+    rng = np.random.default_rng(8)
+    weights = rng.standard_normal(10)
+    block.R.gradient, block.T.gradient = weights[:5], weights[5:]
+    prob.backward()
+    grad = {k: p.gradient for k, p in block.parameters.items()}
+
+    def out(sol):
+        return float(weights @ sol.x)
+
+    h = 1e-6
+    t0 = math.tan(math.radians(case.beta_deg))
+    fd = {"tan_beta": _central(params, case, out, lambda c, d: c.replace(
+        beta_deg=math.degrees(math.atan(t0 + d))), h)}
+    key = "moment" if case.prescribes_moment else "heel_load"
+    base = getattr(case, key)
+    fd[key] = _central(params, case, out, lambda c, d: c.replace(**{key: base + d}), h)
+    alphas = np.rad2deg(footqp.compliance.joint_alphas(params, case.alpha_deg))
+    for i in (0, 4, 8, 9):
+        name = params.joint_names[i]
+
+        def bump(c, d, i=i):
+            a = alphas.copy()
+            a[i] += d
+            return c.replace(alpha_deg=tuple(a))
+
+        fd[f"joint_alpha_deg:{name}"] = _central(params, case, out, bump, h)
+    for key, value in fd.items():
+        got = float(np.asarray(grad[key]))
+        assert abs(got - value) <= 1e-6 * max(1.0, abs(value)), (key, got, value)
+    if HAS_OFFSETS:
+        s0 = np.asarray(case.floor_offset_cm)
+        g = np.asarray(grad["floor_offset_cm"])
+        for j in range(1, 5):
+            def bump(c, d, j=j):
+                s = s0.copy()
+                s[j] += d
+                return c.replace(floor_offset_cm=tuple(s))
+
+            value = _central(params, case, out, bump, h)
+            assert abs(g[j] - value) <= 1e-6 * max(1.0, abs(value)), (j, g[j], value)
+        if not case.prescribes_moment:
+            # raising every support alike moves the floor plane only: no force changes
+            assert abs(g.sum()) <= 1e-6 * np.abs(g).max()
+
+
+def test_backward_matches_footqp_jacobian(params):
+    sensitivity = pytest.importorskip("footqp.sensitivity")
+    pytest.importorskip("diffcp")
+    case = CASES["heel share"]
+    block = cvxpy_block(params, case)
+    prob = block.problem()
+    prob.solve(**GRADIENT_OPTIONS)
+    names = params.joint_names
+    wrt = ("beta_deg", "heel_load", f"joint_alpha_deg:{names[4]}")
+    jac = sensitivity.jacobian(params, case, wrt=wrt)
+    matrix = np.asarray(jac.matrix)
+    outputs = list(jac.outputs)
+    for j in range(5):
+        block.R.gradient = np.eye(5)[j]
+        block.T.gradient = np.zeros(5)
+        prob.backward()
+        row = matrix[outputs.index(f"R{j + 1}")]
+        beta = math.radians(case.beta_deg)
+        dtan_dbeta = math.radians(1.0) / math.cos(beta) ** 2  # per degree
+        got = [float(block.parameters["tan_beta"].gradient) * dtan_dbeta,
+               float(block.parameters["heel_load"].gradient),
+               float(block.parameters[f"joint_alpha_deg:{names[4]}"].gradient)]
+        np.testing.assert_allclose(got, row, rtol=1e-6, atol=1e-8)
+
+
+def test_bad_input(params):
+    block = cvxpy_block(params, CASES["heel share"])
+    with pytest.raises(UnknownParameterError, match="parameters are"):
+        block.parameters["beta"]
+    with pytest.raises(UnknownParameterError, match="heel share prescribed"):
+        block.set(moment=0.4)
+    with pytest.raises(UnknownParameterError, match="set\\(\\) takes"):
+        block.set(gamma=1.0)
+    with pytest.raises(BlockError, match="shape"):
+        block.set(floor_offset_cm=[0.0, 1.0])
+    with pytest.raises(BlockError, match="beta_deg"):
+        block.set(beta_deg=60)
+    with pytest.raises(footqp.errors.LoadCaseError, match="unknown joints"):
+        block.set(alpha_deg={"big_toe": 1.0})
+    p = cp.Parameter(nonneg=True, value=1.0)
+    t = block.parameters["tan_beta"]
+    with pytest.raises(BlockError, match="not DPP"):
+        block.compose(energy=p * t * cp.sum(block.R))
+    with pytest.raises(BlockError, match="not DPP"):
+        block.compose(constraints=[p * t * block.R[0] <= 1.0])
+    with pytest.raises(BlockError, match="not convex"):
+        block.compose(energy=-cp.sum_squares(block.R))
+    assert "requires_grad" in GRADIENT_OPTIONS
