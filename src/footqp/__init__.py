@@ -42,7 +42,6 @@ _EXPORTS = {
     "available_solvers": "footqp.solvers",
     "solve_qp": "footqp.solvers",
     "cvxpy_block": "footqp.embed",
-    "cvxpy_block": "footqp.embed",
     "jacobian": "footqp.sensitivity",
     "Jacobian": "footqp.sensitivity",
 }
