@@ -56,9 +56,9 @@ def ray_angles(params: FootParameters, heel_height_cm) -> np.ndarray:
     if np.any(h >= span.min()):
         raise LoadCaseError(
             "heel_height_cm",
-            heel_height_cm,
-            f"must be below the heel-to-head distance {span.min():.3f} cm "
-            "(sin(theta_j) = h / (x_0j - x_R) <= 1)",
+            float(np.max(h)),
+            f"must be below the heel-to-head distance {span.min():.3f} cm, the highest "
+            f"heel the foot can reach ({rule})",
         )
     return np.arcsin(h[..., None] / span)
 
