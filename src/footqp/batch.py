@@ -82,6 +82,9 @@ class BatchSolution:
     residual: np.ndarray
     iterations: np.ndarray
     fallback: np.ndarray
+    #: Per-case Jacobians (:class:`footqp.sensitivity.BatchJacobian`) when
+    #: ``solve_many(..., jacobian=...)`` asked for them, else ``None``.
+    jacobian: object = None
 
     def __len__(self) -> int:
         return self.R.shape[0]
@@ -129,8 +132,11 @@ class BatchSolution:
 
     @classmethod
     def concatenate(cls, parts: list[BatchSolution]) -> BatchSolution:
-        names = cls.__dataclass_fields__
-        return cls(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in names})
+        names = [k for k in cls.__dataclass_fields__ if k != "jacobian"]
+        out = {k: np.concatenate([getattr(p, k) for p in parts]) for k in names}
+        if parts[0].jacobian is not None:
+            out["jacobian"] = type(parts[0].jacobian).concatenate([p.jacobian for p in parts])
+        return cls(**out)
 
 
 #: Most shared KKT caches (one per foot: heel height and alpha) kept across chunks.
@@ -227,6 +233,7 @@ def iter_solve_many(
     chunk_size: int = DEFAULT_CHUNK,
     tolerance: float = BATCH_TOLERANCE,
     n_points: int = DEFAULT_QUADRATURE_POINTS,
+    jacobian=None,
 ) -> Iterator[BatchSolution]:
     """Like :func:`solve_many`, yielding one :class:`BatchSolution` per chunk.
 
@@ -288,6 +295,12 @@ def iter_solve_many(
     k, v = aponeurosis_constants(params)
     mode_moment = moment is not None
     shared_cache: dict[bytes, SharedKKT] = {}
+    jac_inputs = None
+    if jacobian is not None:
+        from .sensitivity import parse_batch_inputs
+
+        jac_inputs = parse_batch_inputs(params, jacobian, moment=mode_moment,
+                                        heel_load="heel_load" in cols)
 
     for start in range(0, n, int(chunk_size)):
         stop = min(n, start + int(chunk_size))
@@ -385,8 +398,10 @@ def iter_solve_many(
         if few:
             res = _solve_by_foot(hessian, feet, first, which.reshape(-1), q, A, b, G, hh,
                                  shared_cache)
+            hess = None
         else:
-            res = solve_batch(hessian(slice(None)), q, A, b, G, hh)
+            hess = hessian(slice(None))
+            res = solve_batch(hess, q, A, b, G, hh)
         bad = ~(res.residual <= tolerance)
         if np.any(bad):
             i = int(np.argmax(bad))
@@ -403,10 +418,26 @@ def iter_solve_many(
             R0 = r0.copy()
             M = np.einsum("nj,nj->n", moment_arms(params, theta), R) + xR * R0
             heel_gap = np.full(m, np.nan)
+        jac = None
+        if jac_inputs is not None:
+            from .sensitivity import batch_jacobian, batch_rows
+
+            if hess is None:  # one Hessian per foot, from the shared caches
+                per_foot = [shared_cache[f.tobytes()].P if f.tobytes() in shared_cache
+                            else hessian(first[g:g + 1])[0] for g, f in enumerate(feet)]
+                hess = per_foot[0] if len(feet) == 1 else np.stack(per_foot)[which.reshape(-1)]
+            alpha_rad = np.deg2rad(a if a.ndim == 2 else np.repeat(a[:, None], len(names), 1))
+            rows = batch_rows(
+                params, kinematics=kinematics, metatarsals=metatarsals,
+                metatarsal_model=metatarsal_model, n_points=n_points, heel_height_cm=h,
+                beta_deg=beta, alpha_rad=alpha_rad, support_cm=support, moment_mode=mode_moment,
+                r0=r0, theta=theta, xR=xR, res=res, P=hess, A=A, G=G, h=hh, R0=R0,
+            )
+            jac = batch_jacobian(jac_inputs, rows, first_row=start)
         yield BatchSolution(
             R=R, T=T, M=M, R0=R0, gap=res.w[:, :N_RAYS], slack=res.w[:, N_RAYS:],
             floor=-res.y[:, 0], heel_gap=heel_gap, residual=res.residual,
-            iterations=res.iterations, fallback=res.fallback,
+            iterations=res.iterations, fallback=res.fallback, jacobian=jac,
         )
 
 
@@ -426,6 +457,10 @@ def solve_many(params: FootParameters, **kwargs) -> BatchSolution:
     floor_offset_cm
         ``(N, 5)`` or ``(5,)``: support heights under the heads, cm, as
         :class:`footqp.LoadCase` ``floor_offset_cm`` (each row ``>= 0``, lowest 0).
+    jacobian
+        Input names as :func:`footqp.jacobian` ``wrt``: the result's ``jacobian``
+        is then a :class:`footqp.sensitivity.BatchJacobian`, ``(N, 12, k)``
+        derivatives of every case, computed stacked (no per-case loop).
     metatarsals, kinematics, metatarsal_model
         Shared by the batch (group a mixed table by them).
     chunk_size

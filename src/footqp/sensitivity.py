@@ -43,28 +43,30 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from itertools import product
 
 import numpy as np
 
 from . import _complex_assembly as cx
+from ._kkt_sensitivity import (
+    OUTPUTS,
+    _constraint_names,
+    _derivative,
+    _directional,
+    _Input,
+    _outputs,
+    _rhs,
+    _Rows,
+    _solve_active,
+    _weak,
+)
 from .assembly import AssembledFoot, assemble
 from .compliance import DEFAULT_QUADRATURE_POINTS, joint_alphas
 from .errors import FootqpError
 from .loadcase import LoadCase
 from .parameters import N_RAYS, FootParameters
-from .solvers.batch import _masked_kkt
 
-__all__ = ["OUTPUTS", "Jacobian", "JacobianError", "jacobian", "valid_inputs"]
+__all__ = ["OUTPUTS", "BatchJacobian", "Jacobian", "JacobianError", "jacobian", "valid_inputs"]
 
-#: Output names, in row order of every Jacobian.
-OUTPUTS = (*(f"R{j}" for j in range(1, 6)), *(f"T{j}" for j in range(1, 6)), "M", "R0")
-
-_DEG = np.pi / 180.0
-#: Complex step (relative to the input's size); exact to rounding for analytic maps.
-_STEP = 1e-30
-#: Weakly active: primal value and multiplier both below these (times their scales).
-_WEAK = 1e-9
 
 
 class JacobianError(FootqpError, ValueError):
@@ -92,13 +94,6 @@ def valid_inputs(params: FootParameters, case: LoadCase | None = None) -> list[s
         else:
             names.append(f"params:{f}[{']['.join(f'0..{s - 1}' for s in shape)}]")
     return names
-
-
-@dataclass(frozen=True)
-class _Input:
-    name: str
-    kind: str
-    arg: object = None
 
 
 _PARAM_RE = re.compile(r"^params:([A-Za-z_][\w.]*)((?:\[[^\]]*\])*)$")
@@ -179,239 +174,6 @@ def _parse(params: FootParameters, case: LoadCase, wrt) -> list[_Input]:
     return out
 
 
-# ------------------------------------------------------------------ data derivatives
-@dataclass
-class _Rows:
-    """What the derivative needs of ``m`` solved cases (one foot, one kinematics)."""
-
-    params: FootParameters
-    kinematics: str
-    metatarsals: str
-    metatarsal_model: str
-    n_points: int
-    heel_height_cm: np.ndarray  # (m,)
-    beta_deg: np.ndarray  # (m,)
-    alpha_rad: np.ndarray  # (m, J)
-    support_cm: np.ndarray | None  # (m, 5)
-    moment_mode: bool
-    r0: np.ndarray  # (m,) heel share (0 heel up)
-    theta: np.ndarray  # (m, 5)
-    arm: np.ndarray  # (m, 5)
-    xR: float
-    x: np.ndarray  # (m, n)
-    y: np.ndarray  # (m, me)
-    z: np.ndarray  # (m, mi)
-    w: np.ndarray  # (m, n)
-    bounds: np.ndarray
-    ineq: np.ndarray
-    P: np.ndarray  # (n, n) shared or (m, n, n)
-    A: np.ndarray  # (me, n)
-    G: np.ndarray  # (mi, n)
-    h: np.ndarray  # (m, mi)
-    R0: np.ndarray  # (m,)
-    units: np.ndarray | None = None
-
-
-@dataclass
-class _Deriv:
-    """Derivatives of the data and the output maps for one input, over ``m`` rows."""
-
-    dH: np.ndarray | None = None  # (n, n) or (m, n, n)
-    dq: np.ndarray | None = None  # (m, n)
-    dA: np.ndarray | None = None  # (me, n)
-    db: np.ndarray | None = None  # (m, me)
-    darm: np.ndarray | None = None  # (m, 5)
-    dxR: float = 0.0
-    dr0: np.ndarray | float = 0.0
-    dmom: np.ndarray | float = 0.0
-
-
-def _moment_row(x0, xR):
-    return np.concatenate([x0 - xR, np.zeros(N_RAYS, dtype=np.result_type(x0, xR))])[None, :]
-
-
-def _units(rows: _Rows) -> np.ndarray:
-    if rows.units is None:
-        v = {k: val.real for k, val in cx.numeric_values(rows.params).items()}
-        rows.units = cx._joint_units(v, rows.params, rows.params.foot_length_cm)
-    return rows.units
-
-
-def _complex_step(rows: _Rows, inp: _Input) -> _Deriv:
-    p = rows.params
-    v = cx.numeric_values(p)
-    h = rows.heel_height_cm.astype(complex)
-    if inp.kind == "heel_height_cm":
-        eps = _STEP
-        h = h + 1j * eps
-    else:
-        fname, idx = inp.arg
-        arr = v[fname].copy()
-        eps = _STEP * max(1.0, abs(arr[idx].real))
-        arr[idx] += 1j * eps
-        v[fname] = arr
-    F = cx.foot_level(v, p, rows.metatarsals, rows.metatarsal_model, rows.n_points)
-    H, g, arm = cx.row_level(F, h, rows.beta_deg, rows.alpha_rad, rows.support_cm,
-                             rows.kinematics, p.heel_angle_rule)
-    d = _Deriv(dH=H.imag / eps, dq=g.imag / eps, darm=arm.imag / eps)
-    d.dxR = float(np.imag(F["xR"]) / eps)
-    if rows.moment_mode:
-        A = _moment_row(F["x0"], F["xR"])
-        d.dA = A.imag / eps
-        # b = M - x_R
-        d.db = np.full((len(h), 1), -d.dxR)
-    return d
-
-
-def _derivative(rows: _Rows, inp: _Input) -> _Deriv:
-    m = rows.x.shape[0]
-    n = 2 * N_RAYS
-    L = rows.params.foot_length_cm
-    if inp.kind == "beta_deg":
-        dq = np.zeros((m, n))
-        b = np.deg2rad(rows.beta_deg)
-        dq[:, :N_RAYS] = -(rows.params.head_z_cm / L)[None, :] * (_DEG / np.cos(b) ** 2)[:, None]
-        return _Deriv(dq=dq)
-    if inp.kind == "offset":
-        dq = np.zeros((m, n))
-        dq[:, inp.arg] = -1.0 / L
-        return _Deriv(dq=dq)
-    if inp.kind == "heel_load":
-        return _Deriv(db=np.full((m, 1), -1.0), dr0=1.0)
-    if inp.kind == "moment":
-        return _Deriv(db=np.full((m, 1), 1.0), dmom=1.0)
-    if inp.kind in ("alpha_deg", "joint"):
-        units = _units(rows)
-        unit = units.sum(axis=0) if inp.kind == "alpha_deg" else units[inp.arg]
-        theta = rows.theta
-        if np.all(theta == theta[0]):
-            dH = cx.hessian_linear(unit, theta[0], rows.kinematics) * _DEG
-        else:
-            dH = cx.hessian_linear(unit[None], theta, rows.kinematics) * _DEG
-        return _Deriv(dH=dH)
-    return _complex_step(rows, inp)
-
-
-# ------------------------------------------------------------------ the solve
-def _rhs(rows: _Rows, derivs: list[_Deriv]) -> np.ndarray:
-    """``(m, k, s)``: the right-hand sides ``[-(dH f + dg + dA'y); db - dA f; 0]``."""
-    m, n = rows.x.shape
-    me, mi = rows.A.shape[0], rows.G.shape[0]
-    k = len(derivs)
-    rhs = np.zeros((m, k, n + me + mi))
-    for i, d in enumerate(derivs):
-        r = np.zeros((m, n))
-        if d.dH is not None:
-            r -= rows.x @ d.dH.T if d.dH.ndim == 2 else np.einsum("mij,mj->mi", d.dH, rows.x)
-        if d.dq is not None:
-            r -= d.dq
-        if d.dA is not None:
-            r -= rows.y @ d.dA
-        e = np.zeros((m, me))
-        if d.db is not None:
-            e += d.db
-        if d.dA is not None:
-            e -= rows.x @ d.dA.T
-        rhs[:, i, :n] = r
-        rhs[:, i, n:n + me] = e
-    return rhs
-
-
-def _outputs(rows: _Rows, derivs: list[_Deriv], dx: np.ndarray) -> np.ndarray:
-    """``(m, 12, k)`` output derivatives from ``dx`` ``(m, n, k)``."""
-    m, _, k = dx.shape
-    out = np.empty((m, len(OUTPUTS), k))
-    out[:, :2 * N_RAYS] = dx
-    R = rows.x[:, :N_RAYS]
-    dR = dx[:, :N_RAYS]
-    for i, d in enumerate(derivs):
-        if rows.moment_mode:
-            out[:, 10, i] = d.dmom
-            out[:, 11, i] = -dR[:, :, i].sum(axis=1)
-        else:
-            dM = np.einsum("mj,mj->m", rows.arm, dR[:, :, i]) + rows.xR * d.dr0
-            if d.darm is not None:
-                dM += np.einsum("mj,mj->m", d.darm, R)
-            dM += d.dxR * rows.R0
-            out[:, 10, i] = dM
-            out[:, 11, i] = d.dr0
-    return out
-
-
-def _solve_active(rows: _Rows, rhs: np.ndarray) -> np.ndarray:
-    """Solve the masked KKT systems of the certified active sets: ``(m, s, k)``."""
-    n, me = rows.x.shape[1], rows.A.shape[0]
-    K, _ = _masked_kkt(rows.P, rows.A, rows.G, rows.bounds, rows.ineq)
-    rhs = rhs.copy()
-    rhs[:, :, :n] *= ~rows.bounds[:, None, :]
-    rhs[:, :, n + me:] *= rows.ineq[:, None, :]
-    return np.linalg.solve(K, np.swapaxes(rhs, 1, 2))
-
-
-def _weak(rows: _Rows) -> tuple[np.ndarray, np.ndarray]:
-    """Weakly active bounds ``(m, n)`` and inequalities ``(m, mi)``."""
-    x, w = rows.x, rows.w
-    P = rows.P
-    Px = x @ P.T if P.ndim == 2 else np.einsum("mij,mj->mi", P, x)
-    scale = np.maximum(np.abs(Px).max(axis=1), 1e-300)[:, None]
-    weak_b = (x <= _WEAK) & (w <= _WEAK * scale)
-    if rows.G.shape[0]:
-        slack = rows.h - x @ rows.G.T
-        weak_i = (slack <= _WEAK) & (rows.z <= _WEAK * scale)
-    else:
-        weak_i = np.zeros((x.shape[0], 0), bool)
-    return weak_b, weak_i
-
-
-def _constraint_names(weak_b: np.ndarray, weak_i: np.ndarray) -> tuple[str, ...]:
-    names = [f"{OUTPUTS[j]} >= 0" for j in np.flatnonzero(weak_b)]
-    names += ["R0 >= 0" for _ in np.flatnonzero(weak_i)]
-    return tuple(names)
-
-
-def _cone(rows: _Rows, weak_b, weak_i, r_e: np.ndarray) -> np.ndarray:
-    """One-sided derivative ``[dx, dy, dz]`` along one input direction (row 0 of ``rows``).
-
-    Solves ``min 1/2 dx'H dx - r'dx`` on the critical cone: strongly active
-    constraints as equalities, weakly active ones as inequalities, by trying
-    each choice of the weakly active set (a handful) and keeping the one that
-    satisfies the cone's KKT signs.
-    """
-    n, me, mi = rows.x.shape[1], rows.A.shape[0], rows.G.shape[0]
-    P = rows.P if rows.P.ndim == 2 else rows.P[0]
-    strong_b = rows.bounds[0] & ~weak_b
-    strong_i = rows.ineq[0] & ~weak_i
-    wb, wi = np.flatnonzero(weak_b), np.flatnonzero(weak_i)
-    r = r_e[:n]
-    scale = max(np.abs(r_e).max(), 1e-300)
-    best, best_violation = None, np.inf
-    for choice in product((False, True), repeat=len(wb) + len(wi)):
-        b = strong_b.copy()
-        i = strong_i.copy()
-        b[wb] = choice[: len(wb)]
-        i[wi] = choice[len(wb):]
-        K, _ = _masked_kkt(P, rows.A, rows.G, b, i)
-        rhs = r_e.copy()
-        rhs[:n][b] = 0.0
-        rhs[n + me:][~i] = 0.0
-        try:
-            sol = np.linalg.solve(K, rhs)
-        except np.linalg.LinAlgError:
-            continue
-        dx, dy, dz = sol[:n], sol[n:n + me], sol[n + me:]
-        dw = P @ dx - r + rows.A.T @ dy + (rows.G.T @ dz if mi else 0.0)
-        viol = 0.0
-        for j in wb:
-            viol = max(viol, -dw[j] if b[j] else -dx[j])
-        for j in wi:
-            viol = max(viol, -dz[j] if i[j] else (rows.G[j] @ dx))
-        if viol < best_violation:
-            best, best_violation = sol, viol
-        if viol <= 1e-10 * scale:
-            break
-    return best
-
-
 # ------------------------------------------------------------------ results
 @dataclass(frozen=True, eq=False)
 class Jacobian:
@@ -482,19 +244,6 @@ class Jacobian:
         if self.degenerate:
             out["left"] = self.left.tolist()
         return out
-
-
-def _directional(rows, derivs, rhs, weak, d) -> np.ndarray:
-    weak_b, weak_i = weak
-    r_e = rhs[0].T @ d
-    sol = _cone(rows, weak_b, weak_i, r_e)
-    n = rows.x.shape[1]
-    dx = sol[:n][None, :, None]
-    # outputs are linear in (dx, input direction): combine the per-input maps
-    k = len(derivs)
-    per = _outputs(rows, derivs, np.zeros((1, n, k)))[0] @ d  # input-only parts
-    base = _outputs(rows, [_Deriv()], dx)[0, :, 0]  # dx-only parts
-    return per + base
 
 
 # ------------------------------------------------------------------ public API
@@ -603,4 +352,114 @@ def jacobian(
         inputs=tuple(i.name for i in inputs), outputs=OUTPUTS, matrix=matrix, left=left,
         degenerate=names, solution=solution, _rows=rows, _derivs=derivs, _rhs=rhs,
         _weak=(weak_b[0], weak_i[0]),
+    )
+
+
+# ------------------------------------------------------------------ batched
+@dataclass(frozen=True, eq=False)
+class BatchJacobian:
+    """Jacobians of many cases (``solve_many(..., jacobian=...)``).
+
+    Attributes
+    ----------
+    inputs, outputs
+        Names of the last two axes of ``matrix`` (as :class:`Jacobian`).
+    matrix
+        ``(N, 12, k)``: per case, ``d outputs / d inputs``; at a degenerate case
+        the right derivatives (each input increased), as :attr:`Jacobian.matrix`.
+    degenerate
+        ``(N,)``: the case has a weakly active constraint (a kink; use
+        :func:`jacobian` on that case for the names and the left derivatives).
+    """
+
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    matrix: np.ndarray
+    degenerate: np.ndarray
+
+    def __len__(self) -> int:
+        return self.matrix.shape[0]
+
+    @classmethod
+    def concatenate(cls, parts: list[BatchJacobian]) -> BatchJacobian:
+        return cls(parts[0].inputs, parts[0].outputs,
+                   np.concatenate([p.matrix for p in parts]),
+                   np.concatenate([p.degenerate for p in parts]))
+
+
+def parse_batch_inputs(params: FootParameters, wrt, *, moment: bool,
+                       heel_load: bool) -> list[_Input]:
+    """Input names of ``solve_many(..., jacobian=wrt)`` (validated once per batch)."""
+    proxy = LoadCase(moment=0.5) if moment else LoadCase(heel_load=0.0)
+    if not moment and not heel_load:
+        proxy = LoadCase()
+    return _parse(params, proxy, wrt)
+
+
+def batch_jacobian(inputs: list[_Input], rows: _Rows, *, first_row: int = 0) -> BatchJacobian:
+    """The Jacobians of the ``m`` solved cases in ``rows`` (internal to ``solve_many``).
+
+    One masked-KKT solve per case, all stacked (no per-case Python loop); only
+    degenerate cases (a measure-zero set) take the critical-cone path one by one.
+    """
+    names = {i.kind for i in inputs}
+    if "heel_height_cm" in names and np.any(rows.r0 > 0):
+        i = int(np.argmax(rows.r0 > 0))
+        raise JacobianError(f"row {first_row + i}: heel_height_cm: a heel share "
+                            f"{rows.r0[i]:g} needs the heel down (no heel height derivative)")
+    if "heel_load" in names and np.any(rows.heel_height_cm > 0):
+        i = int(np.argmax(rows.heel_height_cm > 0))
+        raise JacobianError(f"row {first_row + i}: heel_load: the heel is up (R0 = 0), "
+                            "the case prescribes no heel share")
+    n = rows.x.shape[1]
+    derivs = [_derivative(rows, i) for i in inputs]
+    rhs = _rhs(rows, derivs)
+    sol = _solve_active(rows, rhs)
+    matrix = _outputs(rows, derivs, sol[:, :n, :])
+    weak_b, weak_i = _weak(rows)
+    degenerate = weak_b.any(axis=1) | weak_i.any(axis=1)
+    if degenerate.any():
+        k = len(inputs)
+        eye = np.eye(k)
+        for r in np.flatnonzero(degenerate):
+            one = _row(rows, r)
+            d1 = [_derivative(one, i) for i in inputs]
+            rhs1 = _rhs(one, d1)
+            weak = (weak_b[r], weak_i[r])
+            matrix[r] = np.column_stack([_directional(one, d1, rhs1, weak, eye[i])
+                                         for i in range(k)])
+    return BatchJacobian(tuple(i.name for i in inputs), OUTPUTS, matrix, degenerate)
+
+
+def _row(rows: _Rows, r: int) -> _Rows:
+    """Row ``r`` of ``rows`` as a one-case ``_Rows``."""
+    out = {}
+    for f in rows.__dataclass_fields__:
+        v = getattr(rows, f)
+        if f in ("A", "G", "units", "foot") or not isinstance(v, np.ndarray):
+            out[f] = v
+        elif f == "P" and v.ndim == 2:
+            out[f] = v
+        else:
+            out[f] = v[r:r + 1]
+    return _Rows(**out)
+
+
+def batch_rows(params: FootParameters, *, kinematics, metatarsals, metatarsal_model, n_points,
+               heel_height_cm, beta_deg, alpha_rad, support_cm, moment_mode, r0, theta, xR,
+               res, P, A, G, h, R0) -> _Rows:
+    """Gather what :func:`batch_jacobian` needs from one solved chunk of ``solve_many``."""
+    from .assembly import moment_arms
+
+    m = res.x.shape[0]
+    return _Rows(
+        params=params, kinematics=kinematics, metatarsals=metatarsals,
+        metatarsal_model=metatarsal_model, n_points=n_points,
+        heel_height_cm=np.asarray(heel_height_cm, float), beta_deg=np.asarray(beta_deg, float),
+        alpha_rad=np.asarray(alpha_rad, float),
+        support_cm=None if support_cm is None else np.asarray(support_cm, float),
+        moment_mode=moment_mode, r0=np.broadcast_to(np.asarray(r0, float), (m,)),
+        theta=theta, arm=moment_arms(params, theta), xR=float(xR), x=res.x, y=res.y, z=res.z,
+        w=res.w, bounds=res.bounds, ineq=res.ineq, P=P, A=np.asarray(A, float),
+        G=np.asarray(G, float), h=np.asarray(h, float), R0=np.asarray(R0, float),
     )
