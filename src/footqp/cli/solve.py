@@ -49,6 +49,12 @@ def _register_solve(sub) -> None:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (with a 'units' block and the full load "
                    "case) instead of the table (default: the table)")
+    p.add_argument("--jacobian", metavar="NAMES",
+                   help="also give the exact derivatives of R1..R5, T1..T5, M, R0 with respect "
+                   "to these comma-separated inputs (beta_deg, heel_height_cm, heel_load or "
+                   "moment, alpha_deg, joint_alpha_deg:<joint>, floor_offset_cm:<head 1..5>, "
+                   "params:<field>[i]); per unit of the input as typed, outputs "
+                   "non-dimensional (default: none)")
     p.set_defaults(func=_cmd_solve)
 
 
@@ -63,7 +69,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     with json_stdout(args.json):
         sol = solve(params, case, **_solve_kwargs(args))
         data = sol.as_dict() if args.json else None
+        jac = None
+        if args.jacobian is not None:
+            from ..sensitivity import jacobian
+
+            jac = jacobian(params, case, args.jacobian, solution=sol)
     if args.json:
+        if jac is not None:
+            data["jacobian"] = jac.as_dict()
         data["label"] = label if label is not None else case.describe()
         data["parameters"] = params.name
         print(json.dumps(data, indent=2, allow_nan=False))
@@ -80,4 +93,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
           + ", ".join(f"{v:.4f}" for v in bil.R) + "], T = ["
           + ", ".join(f"{v:.4f}" for v in bil.T) + f"], M = {bil.M:.4f}"
           + (f"  INVALID: {flags}" if flags else "  (valid: equals the contact solution)"))
+    if jac is not None:
+        print("derivatives (rows: outputs, non-dimensional; columns: per unit of the input)")
+        width = max(14, *(len(name) + 2 for name in jac.inputs))
+        print("        " + "".join(f"{name:>{width}s}" for name in jac.inputs))
+        for i, out_name in enumerate(jac.outputs):
+            print(f"  {out_name:<6s}" + "".join(f"{v:{width}.6g}" for v in jac.matrix[i]))
+        if jac.degenerate:
+            print("  degenerate point (weakly active: " + ", ".join(jac.degenerate)
+                  + "): right derivatives shown; footqp.jacobian(...).left has the left ones")
     return EXIT_OK
