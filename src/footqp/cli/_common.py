@@ -181,7 +181,7 @@ def labelled_load_case(args, params=None):
     except LoadCaseError as exc:
         fixed = [n for n in _HEEL_FIELDS if n not in given and merged[n] is not None]
         note = ""
-        if fixed:
+        if fixed and exc.field in _HEEL_FIELDS:  # the heel state came partly from the case
             note = (f" (--case {number} sets "
                     + ", ".join(f"{n} = {_text(merged[n])}" for n in fixed)
                     + "; give " + " / ".join(_flag(n) for n in fixed) + " to replace "

@@ -7,6 +7,7 @@ import argparse
 from ._common import (
     EXIT_OK,
     command,
+    json_stdout,
 )
 
 
@@ -18,7 +19,9 @@ def _register_solvers(sub) -> None:
         description="List every registered backend and whether its packages are "
         "installed (found without importing them).",
     )
-    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON list (name, installed, exact, requires, summary) "
+                   "instead of the table (default: the table)")
     p.set_defaults(func=_cmd_solvers)
 
 
@@ -27,7 +30,8 @@ def _cmd_solvers(args: argparse.Namespace) -> int:
 
     from ..solvers import list_solvers
 
-    infos = list_solvers()
+    with json_stdout(args.json):
+        infos = list_solvers()
     if args.json:
         print(json.dumps([{"name": i.name, "installed": i.installed, "exact": i.exact,
                            "requires": list(i.requires), "summary": i.summary}
