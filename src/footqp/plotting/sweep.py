@@ -1,7 +1,22 @@
 """Load shares over a sweep: :func:`plot_sweep`.
 
-Moved from :mod:`footqp.sweep`; this module imports nothing from it at import
-time (the sweep package imports :func:`plot_sweep` from here).
+- **One swept input** (a 1-D sweep): ``R_1..R_5`` (and ``R_0`` when nonzero)
+  against it, the regions where a head is lifted off (``R_j = 0``) shaded, and
+  a strip under the plot with one lane per head: filled where head ``j`` is
+  lifted, hatched where band ``j`` is slack (``T_j = 0``).
+- **Two swept inputs on a full grid** (e.g. ``beta_deg`` x ``heel_height_cm``):
+  one heat map per head (and the heel, when it carries load), with the lift-off
+  boundary (``R_j = 0``, solid white) and the slack boundary of the band
+  (``T_j = 0``, dashed black) as contours.
+- Anything else (more inputs varying): one set of curves per combination.
+
+The title records every input that does not vary (heel, alpha, bones, beta...);
+axis labels carry units.  Lift-off and slack are read from the result columns
+``R1..R5`` and ``T1..T5`` (exact zeros of the certified active set), so any
+table of :func:`footqp.sweep.run_sweep` output can be drawn.
+
+This module imports nothing from :mod:`footqp.sweep` at import time (the sweep
+package imports :func:`plot_sweep` from here).
 """
 
 from __future__ import annotations
@@ -17,10 +32,11 @@ from ..loadcase import KINEMATICS, METATARSAL_MODELS, METATARSALS
 from ..parameters import N_RAYS
 from ._mpl import _pyplot, _save_png
 
-__all__ = ["plot_sweep"]
+__all__ = ["axis_label", "plot_sweep", "sweep_figure"]
 
 #: Numeric inputs of a sweep table (per-joint ``alpha_<joint>`` too).
-NUMERIC_COLUMNS = ("heel_height_cm", "beta_deg", "alpha_deg", "heel_load", "moment")
+NUMERIC_COLUMNS = ("heel_height_cm", "beta_deg", "alpha_deg", "heel_load", "moment",
+                   *(f"floor_offset{j + 1}_cm" for j in range(N_RAYS)))
 #: Categorical inputs and their allowed values.
 CATEGORICAL_COLUMNS: dict[str, tuple[str, ...]] = {
     "metatarsals": METATARSALS,
@@ -28,6 +44,23 @@ CATEGORICAL_COLUMNS: dict[str, tuple[str, ...]] = {
     "metatarsal_model": METATARSAL_MODELS,
 }
 _JOINT_PREFIX = "alpha_"
+_LABELS = {
+    "heel_height_cm": "heel height h (cm)",
+    "beta_deg": "floor tilt β (deg; + supination)",
+    "alpha_deg": "joint constant α (deg per W L)",
+    "heel_load": "heel share R$_0$ (of W)",
+    "moment": "talus moment M (W L)",
+}
+_SHORT = {
+    "heel_height_cm": "h",
+    "beta_deg": "β",
+    "alpha_deg": "α",
+    "heel_load": "R$_0$",
+    "moment": "M",
+}
+_UNIT = {"heel_height_cm": " cm", "beta_deg": "°", "alpha_deg": " deg per W L",
+         "heel_load": " W", "moment": " W L"}
+_HEAD_COLORS = tuple(f"C{j}" for j in range(N_RAYS))
 
 
 def _error(message: str) -> Exception:
@@ -38,6 +71,17 @@ def _error(message: str) -> Exception:
 
 def _is_joint_column(name: str) -> bool:
     return name.startswith(_JOINT_PREFIX) and name != "alpha_deg" and len(name) > 6
+
+
+def axis_label(column: str) -> str:
+    """A sweep column as an axis label with its unit (``beta_deg`` -> ``floor tilt β (deg...``)."""
+    if column in _LABELS:
+        return _LABELS[column]
+    if column.startswith("floor_offset") and column.endswith("_cm"):
+        return f"support under head {column[len('floor_offset'):-3]} (cm)"
+    if _is_joint_column(column):
+        return f"α of the {column[len(_JOINT_PREFIX):]} joint (deg per W L)"
+    return column
 
 
 def _numeric_inputs(names) -> list[str]:
@@ -51,6 +95,10 @@ def _varies(v: np.ndarray) -> bool:
         return len(set(v.tolist())) > 1
     finite = v[~np.isnan(v)]
     return bool(finite.size and (finite.size < v.size or np.any(finite != finite[0])))
+
+
+def _swept_columns(cols: Mapping[str, np.ndarray]) -> list[str]:
+    return [k for k in _numeric_inputs(cols) if _varies(np.asarray(cols[k], dtype=float))]
 
 
 def _swept_column(table: Mapping[str, np.ndarray], names) -> str:
@@ -96,87 +144,348 @@ def _as_columns(table) -> dict[str, np.ndarray]:
     return {str(k): np.asarray(v) for k, v in table.items()}
 
 
-def plot_sweep(table, x_column: str, out_png, *, max_points: int = 2000) -> Path:
-    """Load share ``R1..R5`` (and ``R0`` when nonzero) against a swept input, as PNG.
+def _wrap(text: str, width: int = 95) -> str:
+    import textwrap
 
-    The paper's figures 8-11 as continuous curves.  When other inputs vary too,
-    one set of curves is drawn per combination of them (line styles; the first
-    few are labelled).
-
-    Parameters
-    ----------
-    table
-        The output of :func:`run_sweep`: a mapping of columns, a DataFrame or the
-        path of the CSV / Parquet file.
-    x_column
-        The swept input for the x axis.
-    out_png
-        The PNG to write (its directory is created).
-    max_points
-        Points per curve at most (evenly thinned).
-
-    Raises
-    ------
-    ImportError
-        matplotlib missing (``pip install "footqp[plot]"``).
-    """
-    plt = _pyplot()
-    cols = _as_columns(table)
-    for k in (x_column, *(f"R{j + 1}" for j in range(N_RAYS))):
-        if k not in cols:
-            raise _error(f"plot_sweep: the table has no column {k!r}")
-    x = np.asarray(cols[x_column], dtype=float)
-    others = [k for k in (*_numeric_inputs(cols), *CATEGORICAL_COLUMNS)
-              if k in cols and k != x_column
-              and _varies(np.asarray(cols[k], dtype=object if k in CATEGORICAL_COLUMNS
-                                     else float))]
-    if others:
-        codes = np.zeros(x.size, dtype=np.int64)
-        for k in others:
-            v = np.asarray(cols[k])
-            _, inv = np.unique(v.astype(str) if v.dtype == object else v, return_inverse=True)
-            codes = codes * (int(inv.max()) + 1) + inv.ravel()
-        _, first, combo = np.unique(codes, return_index=True, return_inverse=True)
-        order = np.argsort(first)  # combinations in table order
-    else:
-        first, combo, order = np.zeros(1, dtype=int), np.zeros(x.size, dtype=int), [0]
-    r0 = np.asarray(cols.get("R0", np.zeros(x.size)), dtype=float)
-    show_r0 = bool(np.nanmax(np.abs(r0), initial=0.0) > 0)
-    styles = ("-", "--", ":", "-.")
-    labelled = len(order) <= len(styles)
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
-    try:
-        for n, c in enumerate(order):
-            rows = np.flatnonzero(combo.ravel() == c)
-            rows = rows[np.argsort(x[rows], kind="stable")]
-            if rows.size > max_points:
-                rows = rows[np.linspace(0, rows.size - 1, max_points).astype(int)]
-            ls = styles[n % len(styles)] if labelled else "-"
-            lw = 1.6 if labelled else 0.6
-            series = [(f"R{j + 1}", f"C{j}") for j in range(N_RAYS)]
-            if show_r0:
-                series.append(("R0", "k"))
-            for name, color in series:
-                label = name if n == 0 else None
-                ax.plot(x[rows], np.asarray(cols[name], dtype=float)[rows], color=color,
-                        linestyle=ls, linewidth=lw, label=label)
-            if others and labelled:
-                i = int(first[c])
-                text = ", ".join(f"{k} = {_fmt(cols[k][i])}" for k in others)
-                ax.plot([], [], color="0.3", linestyle=ls, label=text)
-        ax.axhline(0.0, color="0.6", linewidth=0.8)
-        ax.set_xlabel(x_column)
-        ax.set_ylabel("load fraction (of W)")
-        title = "Load share on the metatarsal heads" + (" and heel" if show_r0 else "")
-        if others and not labelled:
-            title += f" ({len(order)} curves per ray: {', '.join(others)} vary)"
-        ax.set_title(title, fontsize=10)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, ncol=2)
-        return _save_png(fig, out_png)
-    finally:
-        plt.close(fig)
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def _fmt(v) -> str:
     return f"{v:g}" if isinstance(v, (float, np.floating)) else str(v)
+
+
+def _fixed_inputs(cols: Mapping[str, np.ndarray], varying) -> str:
+    """The inputs that do not vary, as words for the title."""
+    bits = []
+    for k in (*_numeric_inputs(cols), *CATEGORICAL_COLUMNS):
+        if k not in cols or k in varying:
+            continue
+        v = np.asarray(cols[k])
+        if v.size == 0:
+            continue
+        if v.dtype == object or k in CATEGORICAL_COLUMNS:
+            vals = set(np.asarray(v, dtype=str).tolist())
+            if len(vals) == 1:
+                word = vals.pop()
+                bits.append({"metatarsals": f"{word} metatarsals",
+                             "kinematics": f"{word} kinematics",
+                             "metatarsal_model": f"{word} bone compliance"}.get(k, word))
+            continue
+        f = np.asarray(v, dtype=float)
+        if np.all(np.isnan(f)):
+            if k == "alpha_deg":
+                bits.append("α of the parameter set")
+            continue
+        if _varies(f):
+            continue
+        x = float(f[~np.isnan(f)][0])
+        if k == "heel_height_cm":
+            bits.insert(0, "heel down" if x == 0 else f"heel up {x:g} cm")
+        elif k.startswith("floor_offset"):
+            if x != 0:
+                bits.append(f"support {x:g} cm under head {k[len('floor_offset'):-3]}")
+        elif k == "alpha_deg":
+            bits.append("rigid joints" if x == 0 else f"α = {x:g} deg per W L")
+        elif k in _SHORT:
+            bits.append(f"{_SHORT[k]} = {x:g}{_UNIT[k]}")
+        else:
+            bits.append(f"{k} = {x:g}")
+    return ", ".join(bits)
+
+
+def _runs(x: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """Contiguous runs of ``mask`` over sorted ``x``, as [x_from, x_to] half-way to the
+    neighbouring points."""
+    out = []
+    if not mask.any():
+        return out
+    mid = np.r_[x[0], (x[1:] + x[:-1]) / 2, x[-1]]
+    idx = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    for a, b in zip(idx[::2], idx[1::2], strict=True):
+        out.append((float(mid[a]), float(mid[b])))
+    return out
+
+
+def _column(cols, name, n) -> np.ndarray:
+    return np.asarray(cols.get(name, np.zeros(n)), dtype=float)
+
+
+def _plot_1d(plt, cols, x_column, rows, title, max_points):
+    x = np.asarray(cols[x_column], dtype=float)[rows]
+    order = np.argsort(x, kind="stable")
+    rows, x = rows[order], x[order]
+    R = np.stack([_column(cols, f"R{j + 1}", len(order))[rows] for j in range(N_RAYS)])
+    has_T = all(f"T{j + 1}" in cols for j in range(N_RAYS))
+    T = (np.stack([_column(cols, f"T{j + 1}", 0)[rows] for j in range(N_RAYS)])
+         if has_T else None)
+    r0 = _column(cols, "R0", len(cols[x_column]))[rows]
+    show_r0 = bool(np.nanmax(np.abs(r0), initial=0.0) > 0)
+    fig = plt.figure(figsize=(8.0, 6.0))
+    gs = fig.add_gridspec(2, 1, height_ratios=(4.0, 1.25), hspace=0.14)
+    ax = fig.add_subplot(gs[0])
+    lanes = fig.add_subplot(gs[1], sharex=ax)
+    thin = (np.linspace(0, x.size - 1, max_points).astype(int) if x.size > max_points
+            else np.arange(x.size))
+    for j in range(N_RAYS):
+        ax.plot(x[thin], R[j][thin], color=_HEAD_COLORS[j], lw=1.6, label=f"R$_{j + 1}$")
+    if show_r0:
+        ax.plot(x[thin], r0[thin], color="k", lw=1.4, label="R$_0$ (heel)")
+    lifted_any = np.any(R == 0, axis=0)
+    for a, b in _runs(x, lifted_any):
+        ax.axvspan(a, b, color="0.85", zorder=0, lw=0, gid="lifted-region")
+    ax.axhline(0.0, color="0.6", linewidth=0.8)
+    ax.set_ylabel("load fraction R$_j$ (of W)")
+    ax.grid(True, alpha=0.3)
+    ax.tick_params(labelbottom=False)
+    fig.suptitle(_wrap(title), fontsize=9)
+    handles, _ = ax.get_legend_handles_labels()
+    from matplotlib.patches import Patch
+
+    handles.append(Patch(color="0.85", label="some head lifted off"))
+    ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+              borderaxespad=0.0, frameon=False)
+    # one lane per head: filled = lifted off (R_j = 0), hatched = band slack (T_j = 0)
+    for j in range(N_RAYS):
+        y0 = N_RAYS - 1 - j
+        for a, b in _runs(x, R[j] == 0):
+            lanes.add_patch(plt.Rectangle((a, y0 + 0.1), b - a, 0.8, color=_HEAD_COLORS[j],
+                                          alpha=0.8, lw=0, gid=f"lifted:{j + 1}"))
+        if T is not None:
+            for a, b in _runs(x, T[j] == 0):
+                lanes.add_patch(plt.Rectangle((a, y0 + 0.1), b - a, 0.8, fill=False,
+                                              hatch="////", ec=_HEAD_COLORS[j], lw=0.8,
+                                              gid=f"slack:{j + 1}"))
+    lanes.set_ylim(0, N_RAYS)
+    lanes.set_yticks([N_RAYS - 1 - j + 0.5 for j in range(N_RAYS)],
+                     [f"head {j + 1}" for j in range(N_RAYS)], fontsize=7)
+    for j, tick in enumerate(lanes.get_yticklabels()):
+        tick.set_color(_HEAD_COLORS[j])
+    lanes.set_xlim(x[0], x[-1]) if x[-1] > x[0] else None
+    lanes.grid(True, axis="x", alpha=0.3)
+    lanes.set_xlabel(axis_label(x_column))
+    lanes.set_title("filled: head lifted off (R$_j$ = 0);  hatched: band slack (T$_j$ = 0)",
+                    fontsize=7.5, loc="left")
+    fig.subplots_adjust(left=0.09, right=0.80, top=0.90, bottom=0.09)
+    return fig
+
+
+def _first_column(cols, names, n) -> np.ndarray | None:
+    for k in names:
+        if k in cols:
+            return _column(cols, k, n)
+    return None
+
+
+def _signed(force: np.ndarray, gap: np.ndarray | None) -> np.ndarray:
+    """A field > 0 where the force is on, < 0 where its complement (gap / slack) is: its
+    zero contour is the boundary, interpolated between grid points.  Without the gap
+    column, the indicator (staircase at grid resolution)."""
+    on = force > 0
+    if gap is None:
+        return np.where(on, 1.0, -1.0)
+    f_scale = float(np.nanmax(force)) or 1.0
+    g_scale = float(np.nanmax(gap)) or 1.0
+    return np.where(on, force / f_scale, -gap / g_scale)
+
+
+def _grid(cols, x_column, y_column, rows):
+    """(xs, ys, index[y, x] into rows) of a full grid, or None."""
+    x = np.asarray(cols[x_column], dtype=float)[rows]
+    y = np.asarray(cols[y_column], dtype=float)[rows]
+    if np.isnan(x).any() or np.isnan(y).any():
+        return None
+    xs, ix = np.unique(x, return_inverse=True)
+    ys, iy = np.unique(y, return_inverse=True)
+    if xs.size * ys.size != rows.size or xs.size < 2 or ys.size < 2:
+        return None
+    index = np.full((ys.size, xs.size), -1, dtype=np.int64)
+    index[iy.ravel(), ix.ravel()] = rows
+    if (index < 0).any():
+        return None
+    return xs, ys, index
+
+
+def _plot_2d(plt, cols, x_column, y_column, grid, title):
+    xs, ys, index = grid
+    r0 = _column(cols, "R0", len(cols[x_column]))
+    panels = [f"R{j + 1}" for j in range(N_RAYS)]
+    if np.nanmax(np.abs(r0[index]), initial=0.0) > 0:
+        panels.append("R0")
+    fields = {k: _column(cols, k, len(r0))[index] for k in panels}
+    vmax = max(float(np.nanmax(v)) for v in fields.values())
+    fig, axes = plt.subplots(2, 3, figsize=(12.5, 7.6), sharex=True, sharey=True)
+    mesh = None
+    for ax, k in zip(axes.ravel(), panels, strict=False):
+        z = fields[k]
+        mesh = ax.pcolormesh(xs, ys, z, shading="nearest", cmap="viridis", vmin=0.0,
+                             vmax=vmax, gid=f"heatmap:{k}")
+        if k != "R0":
+            j = int(k[1:])
+            lifted = (z == 0).astype(float)
+            if 0 < lifted.sum() < lifted.size:
+                gap = _first_column(cols, (f"gap{j}_cm", f"gap{j}"), len(r0))
+                field = _signed(z, None if gap is None else gap[index])
+                cs = ax.contour(xs, ys, field, levels=[0.0], colors="white", linewidths=1.6)
+                cs.set_gid(f"liftoff:{j}")
+            if f"T{j}" in cols:
+                t = _column(cols, f"T{j}", len(r0))[index]
+                slack = (t == 0).astype(float)
+                if 0 < slack.sum() < slack.size:
+                    sl = _first_column(cols, (f"slack{j}_cm", f"slack{j}"), len(r0))
+                    field = _signed(t, None if sl is None else sl[index])
+                    cs = ax.contour(xs, ys, field, levels=[0.0], colors="k",
+                                    linewidths=1.2, linestyles="--")
+                    cs.set_gid(f"slack:{j}")
+            label = f"head {j}: R$_{j}$"
+            if lifted.all():
+                label += " (lifted everywhere)"
+            elif lifted.any():
+                label += f" (lifted on {100 * lifted.mean():.0f} % of the grid)"
+        else:
+            label = "heel: R$_0$"
+        ax.set_title(label, fontsize=9)
+    for ax in axes.ravel()[len(panels):]:
+        ax.axis("off")
+        ax.text(0.05, 0.6, "white line: lift-off boundary\n(R$_j$ = 0 beyond it)\n\n"
+                "black dashed: band j slack\n(T$_j$ = 0 beyond it)", transform=ax.transAxes,
+                fontsize=9, va="center")
+    for ax in axes[-1]:
+        ax.set_xlabel(axis_label(x_column))
+    for ax in axes[:, 0]:
+        ax.set_ylabel(axis_label(y_column))
+    fig.suptitle(_wrap(title, 120), fontsize=10)
+    fig.subplots_adjust(left=0.07, right=0.9, top=0.87, bottom=0.08, hspace=0.25, wspace=0.08)
+    cax = fig.add_axes([0.92, 0.15, 0.015, 0.7])
+    fig.colorbar(mesh, cax=cax, label="load fraction (of W)")
+    return fig
+
+
+def _plot_combinations(plt, cols, x_column, others, title, max_points):
+    """More than two inputs vary: one set of curves per combination (the first labelled)."""
+    x = np.asarray(cols[x_column], dtype=float)
+    codes = np.zeros(x.size, dtype=np.int64)
+    for k in others:
+        v = np.asarray(cols[k])
+        _, inv = np.unique(v.astype(str) if v.dtype == object else v, return_inverse=True)
+        codes = codes * (int(inv.max()) + 1) + inv.ravel()
+    _, first, combo = np.unique(codes, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    styles = ("-", "--", ":", "-.")
+    labelled = len(order) <= len(styles)
+    fig, ax = plt.subplots(figsize=(9.0, 5.0))
+    for n, c in enumerate(order):
+        rows = np.flatnonzero(combo.ravel() == c)
+        rows = rows[np.argsort(x[rows], kind="stable")]
+        if rows.size > max_points:
+            rows = rows[np.linspace(0, rows.size - 1, max_points).astype(int)]
+        ls = styles[n % len(styles)] if labelled else "-"
+        for j in range(N_RAYS):
+            ax.plot(x[rows], _column(cols, f"R{j + 1}", x.size)[rows], color=_HEAD_COLORS[j],
+                    ls=ls, lw=1.5 if labelled else 0.5,
+                    label=f"R$_{j + 1}$" if n == 0 else None)
+        if labelled:
+            i = int(first[c])
+            ax.plot([], [], color="0.3", ls=ls,
+                    label=", ".join(f"{_SHORT.get(k, k)} = {_fmt(cols[k][i])}" for k in others))
+    ax.axhline(0.0, color="0.6", linewidth=0.8)
+    ax.set_xlabel(axis_label(x_column))
+    ax.set_ylabel("load fraction R$_j$ (of W)")
+    if not labelled:
+        title += f"\n{len(order)} curves per head: {', '.join(others)} vary"
+    ax.set_title(_wrap(title), fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    fig.subplots_adjust(left=0.08, right=0.72, top=0.88, bottom=0.11)
+    return fig
+
+
+def sweep_figure(
+    table,
+    x_column: str | None = None,
+    *,
+    y_column: str | None = None,
+    max_points: int = 2000,
+):
+    """The matplotlib Figure of :func:`plot_sweep` (the caller closes it)."""
+    plt = _pyplot()
+    cols = _as_columns(table)
+    if x_column is None:
+        x_column = _swept_column(cols, list(cols))
+    for k in (x_column, *(f"R{j + 1}" for j in range(N_RAYS))):
+        if k not in cols:
+            raise _error(f"plot_sweep: the table has no column {k!r}")
+    n = len(np.asarray(cols[x_column]))
+    ok = np.all(np.isfinite(np.stack([_column(cols, f"R{j + 1}", n)
+                                      for j in range(N_RAYS)])), axis=0)
+    rows = np.flatnonzero(ok)  # flagged rows (NaN results) are not drawn
+    if rows.size == 0:
+        raise _error("plot_sweep: no row of the table has results to draw")
+    varying = _swept_columns(cols)
+    others = [k for k in varying if k != x_column]
+    others += [k for k in CATEGORICAL_COLUMNS
+               if k in cols and _varies(np.asarray(cols[k], dtype=object))]
+    if y_column is not None:
+        if y_column not in cols:
+            raise _error(f"plot_sweep: the table has no column {y_column!r}")
+        others = [y_column, *[k for k in others if k != y_column]]
+    title = _fixed_inputs(cols, {x_column, *others})
+    dropped = n - rows.size
+    suffix = f"; {rows.size} cases" + (f" ({dropped} flagged rows not drawn)" if dropped else "")
+    if not others:
+        return _plot_1d(plt, cols, x_column, rows,
+                        "Load share on the heads: " + title + suffix, max_points)
+    grid = (_grid(cols, x_column, others[0], rows)
+            if len(others) == 1 and others[0] in varying else None)
+    if grid is not None:
+        return _plot_2d(plt, cols, x_column, others[0], grid,
+                        "Load share on each head and the heel: " + title + suffix)
+    return _plot_combinations(plt, cols, x_column, others,
+                              "Load share on the heads: " + title + suffix, max_points)
+
+
+def plot_sweep(
+    table,
+    x_column: str | None,
+    out_png,
+    *,
+    y_column: str | None = None,
+    max_points: int = 2000,
+) -> Path:
+    """Load shares over a sweep, as PNG (the paper's figures 8-11 as continuous curves).
+
+    One swept input: curves with the lift-off / slack regions shaded; two inputs
+    on a full grid: one heat map per head (and the heel) with the lift-off and
+    slack boundaries as contours; more: one set of curves per combination.
+
+    Parameters
+    ----------
+    table
+        The output of :func:`footqp.sweep.run_sweep`: a mapping of columns, a
+        DataFrame or the path of the CSV / Parquet file.
+    x_column
+        The swept input for the x axis; ``None``: the first numeric input that varies.
+    out_png
+        The PNG to write (its directory is created; written atomically).
+    y_column
+        For a 2-D grid, the input on the y axis (default: the other one that varies).
+    max_points
+        Points per curve at most (evenly thinned).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    footqp.sweep.SweepError
+        A missing column, nothing swept, or no row with results.
+    ImportError
+        matplotlib missing (``pip install "footqp[plot]"``).
+    """
+    plt = _pyplot()
+    fig = sweep_figure(table, x_column, y_column=y_column, max_points=max_points)
+    try:
+        return _save_png(fig, out_png, tight=False)
+    finally:
+        plt.close(fig)

@@ -1,0 +1,165 @@
+"""Figures 7-11 and the sweep plots: what is drawn is what was computed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import footqp
+from footqp.contact import solve
+from footqp.reproduce import reproduce_paper, results_to_json
+
+pytest.importorskip("matplotlib")
+
+import matplotlib.pyplot as plt
+from matplotlib.collections import QuadMesh
+
+from footqp.plotting.paper import DIFFERENCE_SHOWN, FIGURES, paper_figure, plot_paper_figures
+from footqp.plotting.sweep import axis_label, plot_sweep, sweep_figure
+
+
+@pytest.fixture(scope="module")
+def results():
+    return reproduce_paper(contact_solver=lambda p, c: solve(p, c))
+
+
+@pytest.fixture(scope="module")
+def params():
+    return footqp.load_parameters("salathe1986")
+
+
+def _lines(ax, prefix):
+    return [ln for ln in ax.lines if (ln.get_gid() or "").startswith(prefix)]
+
+
+def test_fig11_contact_drawn_only_where_it_differs(results):
+    fig = paper_figure(results, 11)
+    try:
+        a, b = fig.axes[:2]
+        by = {c["case"]: c for c in results["cases"]}
+        # every case's bilateral curve, through its computed R
+        for ax, panel in zip((a, b), FIGURES[11], strict=True):
+            for n in panel:
+                (line,) = _lines(ax, f"bilateral:{n}")
+                np.testing.assert_array_equal(line.get_ydata(), by[n]["bilateral"]["R"])
+        # case 24's contact differs (R5 = 0 instead of -0.041): its points are drawn ...
+        (marks,) = _lines(a, "contact-differs")
+        R_con = np.asarray(by[24]["contact"]["R"])
+        diff = np.abs(R_con - np.asarray(by[24]["bilateral"]["R"]))
+        np.testing.assert_array_equal(marks.get_xdata(), np.flatnonzero(diff > 1e-3) + 1)
+        np.testing.assert_array_equal(marks.get_ydata(), R_con[diff > DIFFERENCE_SHOWN])
+        assert 5 in marks.get_xdata() and R_con[4] == 0.0
+        # ... and panel b, whose contact solutions equal the bilateral ones, has none
+        assert not _lines(b, "contact")
+        for n in FIGURES[11][1]:
+            c = by[n]
+            assert np.abs(np.subtract(c["contact"]["R"], c["bilateral"]["R"])).max() <= 1e-3
+        # legends sit below the data, not over it
+        for ax in (a, b):
+            leg = ax.get_legend()
+            fig.canvas.draw()
+            assert leg.get_window_extent().y1 <= ax.get_window_extent().y0
+        # units and subscripts in the labels; Table 1 values printed beside
+        assert a.get_ylabel() == "load fraction R$_j$ (of W)"
+        texts = [t.get_text() for t in a.get_legend().get_texts()]
+        assert any("β = -2°" in t and "R$_{5}$ < 0" in t for t in texts)
+        assert "α = 10 deg per W L" in a.get_title()
+        table = a.tables[0]
+        cells = {(r, c): cell.get_text().get_text() for (r, c), cell in table.get_celld().items()}
+        row24 = next(r for (r, c), t in cells.items() if c == 0 and t == "24")
+        assert cells[(row24, 1)] == f"{by[24]['published']['M']:.3f}"
+        assert cells[(row24, 2)] == f"{by[24]['bilateral']['M']:.4f}"
+    finally:
+        plt.close(fig)
+
+
+def test_paper_figures_from_json_without_contact(tmp_path, results):
+    data = results_to_json(reproduce_paper())  # no contact solutions, JSON form
+    paths = plot_paper_figures(data, tmp_path)
+    assert [p.name for p in paths] == [f"fig{n:02d}.png" for n in FIGURES]
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
+    fig = paper_figure(data, 7)
+    try:
+        assert not any(_lines(ax, "contact") for ax in fig.axes)
+        # labels rebuilt from the case numbers: case 1 has rigid joints
+        texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+        assert texts[0].startswith("case 1: flexible metatarsals, rigid joints")
+    finally:
+        plt.close(fig)
+
+
+def test_sweep_1d_title_labels_and_liftoff_lanes(params):
+    beta = np.linspace(-5, 5, 81)
+    batch = footqp.solve_many(params, heel_height_cm=10.0, beta_deg=beta, alpha_deg=10.0,
+                              metatarsals="rigid")
+    cols = {"heel_height_cm": np.full(beta.size, 10.0), "beta_deg": beta,
+            "alpha_deg": np.full(beta.size, 10.0),
+            "metatarsals": np.array(["rigid"] * beta.size, dtype=object)}
+    for j in range(5):
+        cols[f"R{j + 1}"] = batch.R[:, j]
+        cols[f"T{j + 1}"] = batch.T[:, j]
+    cols["R0"] = np.zeros(beta.size)
+    fig = sweep_figure(cols)
+    try:
+        title = fig._suptitle.get_text().replace("\n", " ")
+        assert "heel up 10 cm" in title and "α = 10 deg per W L" in title
+        assert "rigid metatarsals" in title and "81 cases" in title
+        main, lanes = fig.axes[:2]
+        assert lanes.get_xlabel() == axis_label("beta_deg") == "floor tilt β (deg; + supination)"
+        # a filled lane segment for every head lifted somewhere, covering its rows
+        for j in range(5):
+            rects = [p for p in lanes.patches if p.get_gid() == f"lifted:{j + 1}"]
+            lifted = batch.R[:, j] == 0
+            assert bool(rects) == bool(lifted.any())
+            for x in beta[lifted]:
+                assert any(r.get_x() <= x <= r.get_x() + r.get_width() for r in rects)
+            for x in beta[~lifted]:
+                assert not any(r.get_x() < x < r.get_x() + r.get_width() for r in rects)
+        assert (batch.R[:, 4] == 0).any() and (batch.R[:, 0] == 0).any()  # both ends lift
+        shaded = [p for p in main.patches if p.get_gid() == "lifted-region"]
+        assert shaded
+    finally:
+        plt.close(fig)
+
+
+def test_sweep_2d_heat_maps_with_boundaries(tmp_path, params):
+    from footqp.sweep import grid_table, run_sweep
+
+    run_sweep(params, grid_table(beta_deg="-5:5:0.5", heel_height_cm="0:12:1", alpha_deg=10),
+              out=tmp_path / "g.csv")
+    fig = sweep_figure(tmp_path / "g.csv", "beta_deg")
+    try:
+        meshes = [c for ax in fig.axes for c in ax.collections
+                  if isinstance(c, QuadMesh) and c.get_gid()]  # not the colour bar
+        assert sorted(m.get_gid() for m in meshes) == [f"heatmap:R{j}" for j in range(1, 6)]
+        # heads 1 and 5 lift off somewhere on this grid: their boundary is drawn
+        gids = {c.get_gid() for ax in fig.axes for c in ax.collections}
+        assert {"liftoff:1", "liftoff:5"} <= gids
+        ax0 = next(ax for ax in fig.axes if ax.collections
+                   and ax.collections[0].get_gid() == "heatmap:R1")
+        assert ax0.get_ylabel() == "heel height h (cm)"
+        # the heat map holds the table's R1 on the grid
+        z = np.asarray(ax0.collections[0].get_array()).reshape(13, 21)
+        from footqp.plotting.sweep import _read_table
+
+        t = _read_table(tmp_path / "g.csv")
+        i = np.lexsort((t["beta_deg"], t["heel_height_cm"]))
+        np.testing.assert_allclose(z.ravel(), t["R1"][i], rtol=0, atol=0)
+    finally:
+        plt.close(fig)
+    out = plot_sweep(tmp_path / "g.csv", None, tmp_path / "p" / "g.png")
+    assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_sweep_more_inputs_fall_back_to_curves(tmp_path, params):
+    from footqp.sweep import grid_table, run_sweep
+
+    run_sweep(params, grid_table(beta_deg="-2:2:1", heel_height_cm="0,10", alpha_deg="1,10"),
+              out=tmp_path / "g.csv")
+    fig = sweep_figure(tmp_path / "g.csv", "beta_deg")
+    try:
+        (ax,) = fig.axes
+        assert len(ax.lines) >= 4 * 5  # 4 combinations x 5 heads
+        assert ax.get_xlabel() == "floor tilt β (deg; + supination)"
+    finally:
+        plt.close(fig)
