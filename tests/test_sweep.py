@@ -1,9 +1,12 @@
-"""Sweeps: grid specs, grids, streamed CSV / Parquet tables, row errors, dask, plots."""
+"""Sweeps (library): grid specs, grids, strict tables, atomic CSV / Parquet, row errors, dask."""
 
 from __future__ import annotations
 
+import csv
 import itertools
+import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -12,26 +15,46 @@ import footqp
 from footqp.errors import InfeasibleLoadError, LoadCaseError
 from footqp.sweep import (
     INPUT_COLUMNS,
+    UNITS,
     GridTable,
     SweepError,
     grid_table,
     parse_grid_spec,
-    plot_sweep,
     read_cases_table,
     result_columns,
     run_sweep,
 )
 
-pd = pytest.importorskip("pandas")
-pytest.importorskip("pyarrow")
+STRINGS = ("metatarsals", "kinematics", "metatarsal_model", "status")
 
 
-def _read(path):
-    return pd.read_parquet(path) if str(path).endswith(".parquet") else pd.read_csv(path)
+def read_table(path) -> dict[str, np.ndarray]:
+    """A sweep output as columns (stdlib csv, or pyarrow for Parquet); '' -> NaN."""
+    path = str(path)
+    if path.endswith((".parquet", ".partial")) and _is_parquet(path):
+        pq = pytest.importorskip("pyarrow.parquet")
+        t = pq.read_table(path)
+        return {k: (np.array(t.column(k).to_pylist(), dtype=object) if k in STRINGS
+                    else t.column(k).to_numpy(zero_copy_only=False).astype(float))
+                for k in t.column_names}
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    out = {}
+    for j, k in enumerate(header):
+        col = [r[j] for r in body]
+        out[k] = (np.array(col, dtype=object) if k in STRINGS
+                  else np.array([float(v) if v else math.nan for v in col]))
+    return out
 
 
-def _numeric(frame):
-    return frame.select_dtypes("number").to_numpy(dtype=float)
+def _is_parquet(path) -> bool:
+    with open(path, "rb") as fh:
+        return fh.read(4) == b"PAR1"
+
+
+def _n(table) -> int:
+    return len(next(iter(table.values())))
 
 
 def _mixed_table(n=1500, seed=0):
@@ -77,13 +100,19 @@ def test_lists_and_numbers():
 @pytest.mark.parametrize(
     "text",
     ["0:1:0", "0:1:-0.1", "1:0:0.1", "nan", "0:nan:1", "0:inf:1", "abc", "0:1", "0:1:2:3",
-     "1,,2", "1,x", "", "0:1e9:1", "0:1e40:1e-10"],
+     "1,,2", "1,x", "", "0:1e9:1", "0:1e40:1e-10", "0:1:1e-400", "1:1.000000000000001:1e-17"],
 )
 def test_bad_specs_name_flag_and_text(text):
     with pytest.raises(LoadCaseError) as info:
         parse_grid_spec("--beta-deg", text)
     msg = str(info.value)
     assert "--beta-deg" in msg and repr(text) in msg
+
+
+def test_boolean_specs_are_not_numbers():
+    for spec in (True, [True, False], np.array([1, 0], dtype=bool)):
+        with pytest.raises(LoadCaseError, match="boolean"):
+            parse_grid_spec("beta_deg", spec)
 
 
 # ----------------------------------------------------------------- grids
@@ -111,8 +140,8 @@ def test_every_grid_point_appears_once(tmp_path, foot_params):
               for k, v in axes.items()}
     n = math.prod(len(v) for v in values.values())
     assert summary.rows == g.n_rows == n
-    table = _read(out)
-    assert len(table) == n and (table["status"].str.startswith("solved")).all()
+    table = read_table(out)
+    assert _n(table) == n and all(s.startswith("solved") for s in table["status"])
     seen = list(zip(*(table[k].tolist() for k in axes), strict=True))
     assert len(set(seen)) == n
     assert set(seen) == set(itertools.product(*values.values()))
@@ -132,18 +161,39 @@ def test_bad_grids(specs, word):
         grid_table(**specs)
 
 
+def test_row_cap_counts_exactly_before_anything_runs(tmp_path, foot_params):
+    g = grid_table(beta_deg="-40:40:0.0001", alpha_deg="1:100:0.0001",
+                   heel_height_cm="0:14:0.01")  # the issue's 1.1e18 rows
+    assert g.n_rows == 800001 * 990001 * 1401  # an exact Python int
+    out = tmp_path / "big.csv"
+    with pytest.raises(SweepError, match=f"{g.n_rows:,} rows") as info:
+        run_sweep(foot_params, g, out=out)
+    assert "max_rows" in str(info.value)
+    huge = grid_table(beta_deg="-40:40:0.01", alpha_deg="1:100:0.01", heel_height_cm="0:14:0.01",
+                      floor_offset1_cm="0:1:0.001", floor_offset2_cm="0:1:0.001",
+                      floor_offset3_cm="0:1:0.01")
+    assert huge.n_rows > 2**63
+    with pytest.raises(SweepError, match="rows"):
+        run_sweep(foot_params, huge, out=out)
+    with pytest.raises(SweepError, match="more than max_rows = 5"):
+        run_sweep(foot_params, grid_table(beta_deg="0:5:1", alpha_deg=10), out=out, max_rows=5)
+    assert list(tmp_path.iterdir()) == []
+
+
 # --------------------------------------------------------------- tables
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_round_trip_equals_solve_many(tmp_path, foot_params, suffix):
+    if suffix == ".parquet":
+        pytest.importorskip("pyarrow")
     cols = _mixed_table()
     out = tmp_path / f"sweep{suffix}"
     summary = run_sweep(foot_params, cols, out=out, chunk_size=256, progress=False)
     assert summary.rows == 1500 and summary.fmt == suffix[1:]
-    table = _read(out)
-    assert list(table.columns) == [*INPUT_COLUMNS, *result_columns()]
-    assert len(table) == 1500
+    table = read_table(out)
+    assert list(table) == [*INPUT_COLUMNS, *result_columns()]
+    assert _n(table) == 1500
     for k in ("heel_height_cm", "beta_deg", "alpha_deg", "heel_load", "moment"):
-        np.testing.assert_array_equal(table[k].to_numpy(float), cols[k])  # NaN = not given
+        np.testing.assert_array_equal(table[k], cols[k])  # NaN = not given
     # one group at a time through footqp.solve_many, in the original row order
     checked = 0
     for met, kin in itertools.product(("flexible", "rigid"), ("paper", "exact")):
@@ -157,8 +207,8 @@ def test_round_trip_equals_solve_many(tmp_path, foot_params, suffix):
             if mode:
                 kw[mode] = cols[mode][sel]
             ref = footqp.solve_many(foot_params, metatarsals=met, kinematics=kin, **kw)
-            for k, v in ref.columns().items():
-                got = table[k].to_numpy()[sel]
+            for k, v in ref.columns(foot_params).items():
+                got = table[k][sel]
                 if k == "status":
                     assert got.tolist() == v.tolist()
                 else:
@@ -167,13 +217,87 @@ def test_round_trip_equals_solve_many(tmp_path, foot_params, suffix):
     assert checked == 1500
 
 
-def test_csv_and_parquet_hold_the_same_numbers(tmp_path, foot_params):
+def test_csv_engines_and_parquet_hold_the_same_numbers(tmp_path, foot_params):
+    pytest.importorskip("pyarrow")
     cols = _mixed_table(400, seed=1)
     run_sweep(foot_params, cols, out=tmp_path / "a.csv", chunk_size=64)
+    run_sweep(foot_params, cols, out=tmp_path / "s.csv", chunk_size=64, csv_engine="stdlib")
     run_sweep(foot_params, cols, out=tmp_path / "a.parquet", chunk_size=64)
-    a, b = _read(tmp_path / "a.csv"), _read(tmp_path / "a.parquet")
-    np.testing.assert_array_equal(_numeric(a), _numeric(b))  # CSV keeps every bit
-    assert a["status"].tolist() == b["status"].tolist()
+    a, s, b = (read_table(tmp_path / n) for n in ("a.csv", "s.csv", "a.parquet"))
+    assert list(a) == list(s) == list(b)
+    for k in a:  # CSV keeps every bit, from either writer
+        if k in STRINGS:
+            assert a[k].tolist() == s[k].tolist() == b[k].tolist()
+        else:
+            np.testing.assert_array_equal(a[k], b[k])
+            np.testing.assert_array_equal(s[k], b[k])
+
+
+def test_units_in_names_parquet_metadata_and_physics(tmp_path, foot_params):
+    """gap/slack/floor/heel in cm = the non-dimensional values times L; rotation in rad."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    cases = [footqp.LoadCase(heel_height_cm=10, beta_deg=-2, alpha_deg=10, metatarsals="rigid"),
+             footqp.LoadCase(moment=0.45, beta_deg=-2, alpha_deg=10),
+             footqp.LoadCase(moment=0.5867469879518072 - 1e-3, beta_deg=-20, alpha_deg=0.3),
+             footqp.LoadCase(heel_load=0.3, beta_deg=3, alpha_deg=5)]
+    cols = {k: [getattr(c, k) if getattr(c, k) is not None else math.nan for c in cases]
+            for k in ("heel_height_cm", "beta_deg", "alpha_deg", "heel_load", "moment")}
+    cols["metatarsals"] = [c.metatarsals for c in cases]
+    out = tmp_path / "u.parquet"
+    run_sweep(foot_params, cols, out=out)
+    schema = pq.read_schema(out)
+    units = json.loads(schema.metadata[b"footqp.units"])
+    assert units == {k: UNITS.get(k) for k in schema.names}
+    assert schema.field("gap5_cm").metadata[b"unit"] == b"cm"
+    assert units["floor_rotation_rad"] == "rad" and units["R1"] == "W" and units["M"] == "W L"
+    table = read_table(out)
+    L = foot_params.foot_length_cm
+    for i, case in enumerate(cases):
+        ref = footqp.solve(foot_params, case, solver="active-set")
+        np.testing.assert_allclose([table[f"gap{j}_cm"][i] for j in range(1, 6)],
+                                   ref.gap * L, rtol=0, atol=1e-10)
+        np.testing.assert_allclose([table[f"slack{j}_cm"][i] for j in range(1, 6)],
+                                   ref.slack * L, rtol=0, atol=1e-10)
+        if case.moment is None:
+            assert np.isnan(table["floor_rotation_rad"][i]) and np.isnan(table["heel_gap_cm"][i])
+            assert abs(table["floor_height_cm"][i] - ref.floor_height * L) <= 1e-10
+        else:
+            assert np.isnan(table["floor_height_cm"][i])
+            assert abs(table["floor_rotation_rad"][i] - ref.floor_rotation) <= 1e-10
+            assert abs(table["heel_gap_cm"][i] - ref.heel_gap * L) <= 1e-10
+    # the floor rotation is an angle: with the table's own R, T the head displacements
+    # w_j - Delta_j equal phi (d_j - x_R) - heel_gap + gap_j, lengths in L, phi in rad
+    for i in (1, 2):
+        f = footqp.solve(foot_params, cases[i], solver="active-set").foot
+        R = np.array([table[f"R{j}"][i] for j in range(1, 6)])
+        T = np.array([table[f"T{j}"][i] for j in range(1, 6)])
+        gap = np.array([table[f"gap{j}_cm"][i] for j in range(1, 6)]) / L
+        _, _, w = f.head_displacements(R, T)
+        plane = (table["floor_rotation_rad"][i] * (f.arm - f.heel_arm)
+                 - table["heel_gap_cm"][i] / L + gap)
+        np.testing.assert_allclose(w - f.delta, plane, rtol=0, atol=1e-10)
+    assert np.any(table["gap5_cm"] > 0) and 0 < abs(table["floor_rotation_rad"][1]) < 0.1
+
+
+def test_floor_offsets_pass_through(tmp_path, foot_params):
+    n = 6
+    cols = {"heel_height_cm": np.array([0, 0, 10, 10, 5, 0.0]),
+            "beta_deg": np.linspace(-2, 2, n), "alpha_deg": np.full(n, 10.0),
+            "floor_offset1_cm": [0, 0.2, 0, 0, 0, 0], "floor_offset5_cm": [0, 0, 0.5, 0.3, 0, 0],
+            "floor_offset3_cm": [0, 0, 0, 0.1, 0.4, 0]}
+    run_sweep(foot_params, cols, out=tmp_path / "f.csv")
+    table = read_table(tmp_path / "f.csv")
+    for i in range(n):
+        offsets = [table[f"floor_offset{j}_cm"][i] for j in range(1, 6)]
+        case = footqp.LoadCase(heel_height_cm=cols["heel_height_cm"][i],
+                               beta_deg=cols["beta_deg"][i], alpha_deg=10.0,
+                               floor_offset_cm=offsets)
+        ref = footqp.solve(foot_params, case, solver="active-set")
+        np.testing.assert_allclose([table[f"R{j}"][i] for j in range(1, 6)], ref.R, atol=1e-12)
+    assert any(table["floor_offset5_cm"] > 0)
+    bad = dict(cols, floor_offset2_cm=[0, 0, -0.1, 0, 0, 0])
+    with pytest.raises(LoadCaseError, match=r"'floor_offset2_cm'.*data row 3"):
+        run_sweep(foot_params, bad, out=tmp_path / "g.csv")
 
 
 def _bad(cols, **changes):
@@ -184,6 +308,24 @@ def _bad(cols, **changes):
 
 
 BASE = 600
+
+
+def _good_rows(n=BASE):
+    good = {"heel_height_cm": np.zeros(n), "beta_deg": np.linspace(-5, 5, n),
+            "alpha_deg": np.ones(n), "heel_load": np.full(n, np.nan),
+            "moment": np.full(n, np.nan), "metatarsals": np.array(["flexible"] * n, object)}
+    good["heel_load"][::4] = 0.1
+    return good
+
+
+@pytest.fixture(scope="module", params=[".csv", ".parquet"])
+def good_run(request, tmp_path_factory, foot_params):
+    """The 600-row table solved without errors, once per output format."""
+    if request.param == ".parquet":
+        pytest.importorskip("pyarrow")
+    path = tmp_path_factory.mktemp("good") / f"good{request.param}"
+    run_sweep(foot_params, _good_rows(), out=path, chunk_size=100)
+    return request.param, read_table(path)
 
 
 @pytest.mark.parametrize(
@@ -199,33 +341,39 @@ BASE = 600
         ({"heel_load": (70, 0.1), "moment": (70, 0.5)}, 70, "moment", LoadCaseError),
     ],
 )
-@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
-def test_bad_row_named_and_rows_before_written(tmp_path, foot_params, change, row, column,
-                                               error, suffix):
-    n = BASE
-    good = {"heel_height_cm": np.zeros(n), "beta_deg": np.linspace(-5, 5, n),
-            "alpha_deg": np.ones(n), "heel_load": np.full(n, np.nan),
-            "moment": np.full(n, np.nan), "metatarsals": np.array(["flexible"] * n, object)}
-    good["heel_load"][::4] = 0.1
-    ref_path = tmp_path / f"good{suffix}"
-    run_sweep(foot_params, good, out=ref_path, chunk_size=100)
+def test_bad_row_named_and_rows_before_kept_in_partial(tmp_path, foot_params, change, row,
+                                                       column, error, good_run):
+    suffix, ref = good_run
+    good = _good_rows()
     out = tmp_path / f"bad{suffix}"
+    out.write_bytes(b"an existing file")
     with pytest.raises(error) as info:
         run_sweep(foot_params, _bad(good, **change), out=out, chunk_size=100)
     msg = str(info.value)
-    assert f"row {row}" in msg and repr(column) in msg, msg
-    assert info.value.row == row and info.value.column == column
-    written, ref = _read(out), _read(ref_path)
-    assert len(written) == row
-    assert list(written.columns) == list(ref.columns)
+    assert re.search(rf"data row {row + 1}[:,]", msg) and repr(column) in msg, msg
+    assert info.value.row == row + 1 and info.value.column == column
+    assert out.read_bytes() == b"an existing file"  # never touched
+    partial = tmp_path / f"bad{suffix}.partial"
+    if row == 0:
+        assert not partial.exists() and "no output written" in msg
+        assert sorted(p.name for p in tmp_path.iterdir()) == [f"bad{suffix}"]
+        return
+    assert f"the {row} rows solved before it are in {partial}" in msg
+    assert info.value.partial == str(partial)
+    written = read_table(partial)
+    assert _n(written) == row
+    assert list(written) == list(ref)
     # the rows of earlier blocks are bit for bit those of the good run; the rows of
     # the failing block were solved as a smaller batch (equal to rounding)
-    numeric = list(ref.select_dtypes("number").columns)
-    got, want = written[numeric].to_numpy(float), ref[numeric].iloc[:row].to_numpy(float)
     done = row // 100 * 100
-    np.testing.assert_array_equal(got[:done], want[:done])
-    np.testing.assert_allclose(got[done:], want[done:], rtol=0, atol=1e-12)
-    assert written["status"].tolist() == ref["status"].iloc[:row].tolist()
+    for k in ref:
+        if k in STRINGS:
+            assert written[k].tolist() == ref[k][:row].tolist()
+            continue
+        np.testing.assert_array_equal(written[k][:done], ref[k][:done])
+        np.testing.assert_allclose(written[k][done:], ref[k][done:row], rtol=0, atol=1e-12)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [f"bad{suffix}", f"bad{suffix}.partial"])
 
 
 def test_earliest_bad_row_of_a_block_wins(tmp_path, foot_params):
@@ -235,9 +383,10 @@ def test_earliest_bad_row_of_a_block_wins(tmp_path, foot_params):
     cols["beta_deg"][120] = np.nan
     cols["heel_height_cm"][110] = -1.0
     out = tmp_path / "bad.csv"
-    with pytest.raises(LoadCaseError, match=r"'heel_height_cm'.*row 110"):
+    with pytest.raises(LoadCaseError, match=r"'heel_height_cm'.*data row 111"):
         run_sweep(foot_params, cols, out=out, chunk_size=200)
-    assert len(_read(out)) == 110
+    assert not out.exists()
+    assert _n(read_table(tmp_path / "bad.csv.partial")) == 110
 
 
 def test_unknown_columns_are_named(tmp_path, foot_params):
@@ -251,33 +400,54 @@ def test_unknown_columns_are_named(tmp_path, foot_params):
     path.write_text("beta_deg,alpha_deg,speed\n0,1,3\n")
     with pytest.raises(LoadCaseError, match="speed"):
         read_cases_table(path, foot_params)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.csv"]
 
 
-def test_read_cases_table_defaults_and_errors(tmp_path, foot_params):
+def test_read_cases_table_defaults(tmp_path, foot_params):
     path = tmp_path / "in.csv"
-    path.write_text("beta_deg, alpha_deg,heel_load,metatarsals\n0,1,,flexible\n1,2,0.2,rigid\n")
+    path.write_text("beta_deg, alpha_deg,heel_load,metatarsals\n0,1,,flexible\n\n1,2,0.2,rigid\n")
     cols = read_cases_table(path, foot_params)
     assert list(cols) == list(INPUT_COLUMNS)
+    assert cols.lines.tolist() == [2, 4] and cols.where(1) == "data row 2 (line 4)"
     np.testing.assert_array_equal(cols["heel_height_cm"], [0.0, 0.0])
     np.testing.assert_array_equal(cols["heel_load"], [np.nan, 0.2])
     assert cols["kinematics"].tolist() == ["paper", "paper"]
     assert cols["metatarsal_model"].tolist() == ["printed", "printed"]
     assert np.isnan(cols["moment"]).all()
-    pq = tmp_path / "in.parquet"
-    pd.DataFrame({"beta_deg": [0.0, 1.0], "alpha_deg": [1.0, 2.0], "heel_load": [None, 0.2],
-                  "metatarsals": ["flexible", "rigid"]}).to_parquet(pq)
-    from_pq = read_cases_table(pq, foot_params)
-    for k in cols:
-        np.testing.assert_array_equal(from_pq[k], cols[k])
     run_sweep(foot_params, cols, out=tmp_path / "o.csv")
-    assert len(_read(tmp_path / "o.csv")) == 2
+    assert _n(read_table(tmp_path / "o.csv")) == 2
 
-    path.write_text("beta_deg,alpha_deg\n0,1\n0.5,1\nabc,1\n")
-    with pytest.raises(LoadCaseError, match=r"'beta_deg' = 'abc': row 2"):
-        read_cases_table(path, foot_params)
-    path.write_text("beta_deg\n0\n")  # this parameter set has no default alphas
-    with pytest.raises(LoadCaseError, match="alpha_deg"):
-        read_cases_table(path, foot_params)
+
+def test_read_parquet_cases_strictly(tmp_path, foot_params):
+    pa = pytest.importorskip("pyarrow")
+    pq = pytest.importorskip("pyarrow.parquet")
+    path = tmp_path / "in.parquet"
+    pq.write_table(pa.table({"beta_deg": [0.0, 1.0], "alpha_deg": pa.array([1, 2], pa.int32()),
+                             "heel_load": [None, 0.2],
+                             "metatarsals": ["flexible", "rigid"]}), path)
+    from_pq = read_cases_table(path, foot_params)
+    csv_path = tmp_path / "in.csv"
+    csv_path.write_text("beta_deg,alpha_deg,heel_load,metatarsals\n0,1,,flexible\n1,2,0.2,rigid\n")
+    from_csv = read_cases_table(csv_path, foot_params)
+    for k in from_csv:
+        np.testing.assert_array_equal(from_pq[k], from_csv[k])
+    assert from_pq.lines is None and from_pq.where(1) == "data row 2"
+    bad = {
+        "booleans": ({"beta_deg": [True, False]}, "beta_deg"),
+        "text in a number column": ({"beta_deg": ["0", "1"]}, "beta_deg"),
+        "a number as a categorical": ({"beta_deg": [0.0, 1.0], "metatarsals": [1, 2]},
+                                      "metatarsals"),
+        "null in a required column": ({"beta_deg": [0.0, None]}, "data row 2"),
+        "inf": ({"beta_deg": [0.0, math.inf]}, "data row 2"),
+        "bad categorical": ({"beta_deg": [0.0, 1.0], "kinematics": ["paper", "wrong"]},
+                            "data row 2"),
+    }
+    for what, (data, word) in bad.items():
+        t = pa.table({**data, "alpha_deg": [1.0, 1.0]})
+        pq.write_table(t, path)
+        with pytest.raises(LoadCaseError, match=word):
+            read_cases_table(path, foot_params)
+        assert what
 
 
 def test_per_joint_alpha_columns(tmp_path, foot_params):
@@ -287,13 +457,13 @@ def test_per_joint_alpha_columns(tmp_path, foot_params):
     cols = {"beta_deg": beta, "alpha_deg": np.ones(n), "alpha_talonavicular": np.full(n, 2.0)}
     cols["alpha_talonavicular"][::2] = np.nan  # empty: the row's alpha_deg
     run_sweep(foot_params, cols, out=tmp_path / "j.csv")
-    table = _read(tmp_path / "j.csv")
-    assert "alpha_talonavicular" in table.columns
+    table = read_table(tmp_path / "j.csv")
+    assert "alpha_talonavicular" in table
     ja = np.ones((n, len(names)))
     ja[1::2, names.index("talonavicular")] = 2.0
     ref = footqp.solve_many(foot_params, beta_deg=beta, joint_alpha_deg=ja)
-    np.testing.assert_allclose(table[[f"R{j}" for j in range(1, 6)]].to_numpy(), ref.R,
-                               rtol=0, atol=1e-12)
+    got = np.column_stack([table[f"R{j}"] for j in range(1, 6)])
+    np.testing.assert_allclose(got, ref.R, rtol=0, atol=1e-12)
 
 
 def test_output_setup_errors(tmp_path, foot_params):
@@ -304,17 +474,46 @@ def test_output_setup_errors(tmp_path, foot_params):
         run_sweep(foot_params, cols, fmt="parquet")
     with pytest.raises(SweepError, match="not both"):
         run_sweep(foot_params, cols, out=tmp_path / "x.csv", workers=2, scheduler="tcp://x:1")
+    with pytest.raises(SweepError, match="does not exist"):
+        run_sweep(foot_params, cols, out=tmp_path / "no" / "x.csv")
+    with pytest.raises(SweepError, match="is a directory"):
+        run_sweep(foot_params, cols, out=tmp_path)
+    with pytest.raises(SweepError, match="chunk_size"):
+        run_sweep(foot_params, cols, out=tmp_path / "x.csv", chunk_size=10**7)
+    src = tmp_path / "in.csv"
+    src.write_text("beta_deg,alpha_deg\n0,1\n")
+    with pytest.raises(SweepError, match="input"):
+        run_sweep(foot_params, read_cases_table(src, foot_params), out=src)
+    assert src.read_text() == "beta_deg,alpha_deg\n0,1\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.csv"]
+    pytest.importorskip("pyarrow")
     run_sweep(foot_params, cols, out=tmp_path / "x.dat", fmt="parquet")
-    assert len(pd.read_parquet(tmp_path / "x.dat")) == 1
+    assert _n(read_table_parquet(tmp_path / "x.dat")) == 1
+
+
+def read_table_parquet(path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    t = pq.read_table(path)
+    return {k: t.column(k).to_pylist() for k in t.column_names}
+
+
+def test_workers_capped_at_the_cores(tmp_path, foot_params):
+    from footqp.sweep.dask_ import available_cores
+
+    with pytest.raises(SweepError, match=f"may use {available_cores()} cores"):
+        run_sweep(foot_params, {"beta_deg": [0.0], "alpha_deg": [1.0]}, out=tmp_path / "x.csv",
+                  workers=available_cores() + 1)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_csv_to_stdout_and_forced_progress(capsys, foot_params):
-    summary = run_sweep(foot_params, grid_table(beta_deg="0:1:0.5", alpha_deg=1), progress=True)
+    summary = run_sweep(foot_params, grid_table(beta_deg="0:1:0.5", alpha_deg=1), progress=True,
+                        csv_engine="stdlib")
     out, err = capsys.readouterr()
     lines = out.splitlines()
     assert lines[0].split(",")[:3] == ["heel_height_cm", "beta_deg", "alpha_deg"]
     assert len(lines) == 4 and summary.rows == 3 and summary.out is None
-    assert "100.0%" in err and "3/3 rows" in err
+    assert "100%" in err and "3/3" in err  # tqdm's bar
 
 
 # ------------------------------------------------------------------ dask
@@ -330,18 +529,22 @@ def test_local_cluster_gives_the_same_bytes(tmp_path, foot_params):
     # a bad row: the same error and the same rows before it as locally
     bad = _bad(cols, beta_deg=(1234, np.inf))
     for name, kw in (("bad-local.csv", {}), ("bad-dask.csv", {"workers": 2})):
-        with pytest.raises(LoadCaseError, match=r"'beta_deg'.*row 1234"):
+        with pytest.raises(LoadCaseError, match=r"'beta_deg'.*data row 1235"):
             run_sweep(foot_params, bad, out=tmp_path / name, chunk_size=256, **kw)
-    lines = (tmp_path / "bad-dask.csv").read_bytes().splitlines(keepends=True)
-    assert len(lines) == 1 + 1234
-    assert (tmp_path / "bad-dask.csv").read_bytes() == (tmp_path / "bad-local.csv").read_bytes()
+        assert not (tmp_path / name).exists()
+    dask_part = (tmp_path / "bad-dask.csv.partial").read_bytes()
+    assert len(dask_part.splitlines()) == 1 + 1234
+    assert dask_part == (tmp_path / "bad-local.csv.partial").read_bytes()
     local = (tmp_path / "local.csv").read_bytes().splitlines(keepends=True)
-    assert lines[:1 + 1024] == local[:1 + 1024]  # the blocks before the failing one
+    assert dask_part.splitlines(keepends=True)[:1 + 1024] == local[:1 + 1024]
 
 
 # ------------------------------------------------------------------ plot
 def test_plot_written(tmp_path, foot_params):
     pytest.importorskip("matplotlib")
+    pytest.importorskip("pyarrow")
+    from footqp.sweep import plot_sweep  # lazy: footqp.plotting.sweep
+
     png = tmp_path / "plots" / "beta.png"
     g = grid_table(beta_deg="-5:5:0.25", alpha_deg="0.5,1")
     summary = run_sweep(foot_params, g, out=tmp_path / "b.parquet", plot=png)

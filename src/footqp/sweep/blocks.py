@@ -13,7 +13,6 @@ and turned into footqp errors by :func:`row_exception`.
 
 from __future__ import annotations
 
-import inspect
 import math
 import re
 from collections.abc import Mapping
@@ -181,8 +180,10 @@ def _group_error(exc: FootqpError, idx: np.ndarray, block, joint_columns) -> dic
                 column = col
                 break
         elif column == "floor_offset_cm":
-            bad = [k for k in FLOOR_OFFSET_COLUMNS if not np.isfinite(block[k][pos])]
-            column = bad[0] if bad else FLOOR_OFFSET_COLUMNS[0]
+            v = np.array([block[k][pos] for k in FLOOR_OFFSET_COLUMNS])
+            bad = ~np.isfinite(v) if not np.isfinite(v).all() else v < 0
+            # every support > 0: the lowest one is the column to change
+            column = FLOOR_OFFSET_COLUMNS[int(np.argmax(bad)) if bad.any() else int(np.argmin(v))]
         value = block[column][pos] if column in block else exc.value
         return _record("LoadCaseError", pos, column, value, reason)
     if isinstance(exc, InfeasibleLoadError):
@@ -192,12 +193,6 @@ def _group_error(exc: FootqpError, idx: np.ndarray, block, joint_columns) -> dic
     if isinstance(exc, SolverError):
         return _record("SolverError", pos, None, None, reason, solver=exc.solver)
     return None
-
-
-def _has_floor_offsets() -> bool:
-    from ..batch import iter_solve_many
-
-    return "floor_offset_cm" in inspect.signature(iter_solve_many).parameters
 
 
 def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dict | None, dict]:
@@ -224,14 +219,6 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
         errors.append(_record("LoadCaseError", i, "moment", mv[i],
                               "give either heel_load or moment, not both"))
     offsets = np.column_stack([block[k][:limit] for k in FLOOR_OFFSET_COLUMNS])
-    with_offsets = _has_floor_offsets()
-    if not with_offsets:
-        nonzero = np.any(offsets != 0, axis=1)
-        if nonzero.any():
-            i = int(np.argmax(nonzero))
-            k = FLOOR_OFFSET_COLUMNS[int(np.argmax(offsets[i] != 0))]
-            errors.append(_record("LoadCaseError", i, k, block[k][i],
-                                  "floor offsets are not supported by this footqp's solve_many"))
     mode = np.where(~np.isnan(mv), 2, np.where(~np.isnan(r0), 1, 0))
     a = block["alpha_deg"][:limit]
     per_joint = np.ones(limit, bool) if joint_columns else np.isnan(a)
@@ -261,8 +248,7 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
         kw = {k: block[k][i0] for k in CATEGORICAL_COLUMNS}
         kw["heel_height_cm"] = block["heel_height_cm"][idx]
         kw["beta_deg"] = block["beta_deg"][idx]
-        if with_offsets:
-            kw["floor_offset_cm"] = offsets[idx]
+        kw["floor_offset_cm"] = offsets[idx]
         m = _MODES[int(mode[i0])]
         if m != "neither":
             kw[m] = block[m][idx]

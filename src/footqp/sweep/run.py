@@ -237,6 +237,8 @@ def run_sweep(
         check_workers(workers)
     if scheduler is not None:
         scheduler = check_scheduler(scheduler)
+    if out is not None:
+        check_target(out)
     fmt = table_format(out, fmt)
     if fmt == "parquet" and out is None:
         raise SweepError("a Parquet table needs an output file (out)")
@@ -244,7 +246,6 @@ def run_sweep(
     if getattr(columns, "path", None) is not None:
         read.append(os.fspath(columns.path))
     if out is not None:
-        check_target(out)
         for p in read:
             if _same_file(out, p):
                 raise SweepError(f"output {os.fspath(out)!r} is an input of this sweep "
@@ -279,7 +280,8 @@ def run_sweep(
         from tqdm import tqdm
 
         bar = tqdm(total=source.n, disable=not enabled, file=sys.stderr, unit="rows",
-                   unit_scale=True, desc="sweep", mininterval=0.2, dynamic_ncols=True)
+                   unit_scale=source.n >= 10_000, desc="sweep", mininterval=0.2,
+                   dynamic_ncols=True)
         writer = None
         client = cluster = None
         try:
