@@ -138,6 +138,12 @@ def test_cli_export_writes_the_contact_problem(params, tmp_path, capsys):
         for k in ARRAYS:
             assert getattr(qp, k).tobytes() == getattr(expected.contact_problem, k).tobytes()
         assert "case 24" in qp.name and "beta 1.5 deg" in head["case"]["description"]
+    out = tmp_path / "pad.json"
+    assert main(["export", "--case", "12", "--floor-offset-cm", "0,0,0,0,0.3",
+                 "--out", str(out)]) == 0
+    expected = footqp.assemble(params, footqp.paper_case(12).replace(
+        floor_offset_cm=(0.0, 0.0, 0.0, 0.0, 0.3)))
+    assert load_problem(out).q.tobytes() == expected.contact_problem.q.tobytes()
     out = tmp_path / "named.bin"
     assert main(["export", "--moment", "0.5", "--alpha-deg", "1", "--format", "npz",
                  "--name", "mine", "--out", str(out)]) == 0
