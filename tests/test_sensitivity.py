@@ -1,0 +1,320 @@
+"""footqp.jacobian: exact derivatives checked against central differences of certified
+solves, one-sided derivatives at kinks, batched == single, clear errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import footqp
+from footqp import _complex_assembly as cx
+from footqp.cases import paper_case
+from footqp.cli import main
+from footqp.compliance import joint_alphas
+from footqp.formulation import solve_bilateral
+from footqp.sensitivity import JacobianError, jacobian
+
+PARAMS = footqp.load_parameters()
+SOLVER = "active-set"
+
+
+def _outputs(params, case):
+    s = footqp.solve(params, case, solver=SOLVER)
+    return np.concatenate([s.R, s.T, [s.M, s.R0]]), s
+
+
+def _perturbed(params, case, name, t):
+    """``(params, case)`` with input ``name`` moved by ``t`` (in its typed unit)."""
+    if name in ("beta_deg", "heel_height_cm", "heel_load", "moment"):
+        return params, case.replace(**{name: getattr(case, name) + t})
+    if name == "alpha_deg":
+        a = case.alpha_deg
+        new = a + t if isinstance(a, float) else tuple(v + t for v in a)
+        return params, case.replace(alpha_deg=new)
+    if name.startswith("joint_alpha_deg:"):
+        j = params.joint_names.index(name.split(":")[1])
+        a = list(np.broadcast_to(case.alpha_deg, (len(params.joint_names),)))
+        a[j] += t
+        return params, case.replace(alpha_deg=tuple(a))
+    if name.startswith("floor_offset_cm:"):
+        s = list(case.floor_offset_cm)
+        s[int(name.split(":")[1]) - 1] += t
+        return params, case.replace(floor_offset_cm=tuple(s))
+    field, _, index = name[len("params:"):].partition("[")
+    idx = tuple(int(i) for i in index.rstrip("]").replace("][", ",").split(",")) if index else ()
+    if field.startswith("proximal_joints."):
+        _, jname, attr = field.split(".")
+        joints = []
+        for jt in params.proximal_joints:
+            if jt.name == jname:
+                vals = list(getattr(jt, attr))
+                vals[idx[0]] += t
+                jt = dataclasses.replace(jt, **{attr: tuple(vals)})
+            joints.append(jt)
+        return params.replace(proximal_joints=tuple(joints)), case
+    if field.startswith("printed_metatarsal_compliance."):
+        key = field.split(".")[1]
+        printed = {k: np.array(v) for k, v in params.printed_metatarsal_compliance.items()}
+        printed[key][idx] += t
+        return params.replace(printed_metatarsal_compliance=printed), case
+    value = np.array(getattr(params, field), dtype=float)
+    if idx:
+        value[idx] += t
+    else:
+        value = float(value) + t
+    return params.replace(**{field: value}), case
+
+
+def _size(params, case, name):
+    if not name.startswith("params:"):
+        return 1.0
+    p, _ = _perturbed(params, case, name, 0.0)
+    v = cx.numeric_values(p)
+    field, _, index = name[len("params:"):].partition("[")
+    idx = tuple(int(i) for i in index.rstrip("]").replace("][", ",").split(",")) if index else ()
+    return max(abs(complex(v[field][idx]).real), 1e-3)
+
+
+def _central(params, case, name, rel=1e-3):
+    """Central differences, Richardson-extrapolated: ``(4 D(t/2) - D(t)) / 3`` has an
+    O(t^4) truncation error, so a large step keeps the rounding noise small too."""
+    t = rel * _size(params, case, name)
+    d, same = [], True
+    for step in (t, t / 2):
+        plus, sp = _outputs(*_perturbed(params, case, name, step))
+        minus, sm = _outputs(*_perturbed(params, case, name, -step))
+        same &= (sp.lifted_heads == sm.lifted_heads and sp.slack_bands == sm.slack_bands
+                 and sp.heel_unloaded == sm.heel_unloaded)
+        d.append((plus - minus) / (2 * step))
+    return (4 * d[1] - d[0]) / 3, same
+
+
+PARAM_INPUTS = [
+    "params:total_load_N", "params:foot_length_cm", "params:talus_load_y_cm",
+    "params:heel_x_cm", "params:aponeurosis_modulus_N_per_cm2", "params:head_x_cm[2]",
+    "params:head_z_cm[4]", "params:metatarsal_base_x_cm[1]", "params:metatarsal_base_y_cm[3]",
+    "params:aponeurosis_area_cm2[0]", "params:windlass_lever_cm[4]",
+    "params:proximal_joints.talonavicular.x_cm[1]",
+    "params:proximal_joints.calcaneocuboid.y_cm[0]",
+]
+SECTION_INPUTS = [
+    "params:bone_modulus_Pa", "params:metatarsal_curvature_per_cm[1]",
+    "params:metatarsal_length_cm[2]", "params:outer_diameter_cm[0,0]",
+    "params:inner_diameter_cm[2,4]",
+]
+PRINTED_INPUTS = ["params:printed_metatarsal_compliance.c[1]",
+                  "params:printed_metatarsal_compliance.b[3]"]
+
+
+def _random_case(rng, mode, kinematics, model):
+    alpha = tuple(rng.uniform(0.5, 4.0, len(PARAMS.joint_names)))
+    support = (*rng.uniform(0.005, 0.05, 4), 0.0)
+    common = {"beta_deg": rng.uniform(-3, 3), "alpha_deg": alpha, "kinematics": kinematics,
+              "metatarsal_model": model, "floor_offset_cm": support}
+    if mode == "share":
+        return footqp.LoadCase(heel_load=rng.uniform(0.1, 0.5), **common)
+    if mode == "moment":
+        return footqp.LoadCase(moment=rng.uniform(0.15, 0.35), **common)
+    return footqp.LoadCase(heel_height_cm=rng.uniform(2.0, 9.0), **common)
+
+
+@pytest.mark.parametrize("kinematics", ["paper", "exact"])
+@pytest.mark.parametrize("model", ["printed", "section"])
+@pytest.mark.parametrize("mode", ["share", "moment", "heel_up"])
+def test_jacobian_matches_central_differences(kinematics, model, mode):
+    rng = np.random.default_rng(abs(hash((kinematics, model, mode))) % 2**32)
+    names = ["beta_deg", "alpha_deg", "joint_alpha_deg:talonavicular",
+             "joint_alpha_deg:metatarsal_base_5", "floor_offset_cm:1", "floor_offset_cm:3",
+             {"share": "heel_load", "moment": "moment", "heel_up": "heel_height_cm"}[mode],
+             *PARAM_INPUTS[rng.integers(0, 3)::3],
+             *(SECTION_INPUTS if model == "section" else PRINTED_INPUTS)]
+    for _ in range(20):  # a random non-degenerate point
+        case = _random_case(rng, mode, kinematics, model)
+        jac = jacobian(PARAMS, case, names, solver=SOLVER)
+        if not jac.degenerate:
+            break
+    assert not jac.degenerate
+    np.testing.assert_array_equal(jac.left, jac.matrix)
+    for k, name in enumerate(names):
+        fd, same = _central(PARAMS, case, name)
+        assert same, f"{name}: the step changed the active set; pick a smaller step"
+        col = jac.matrix[:, k]
+        scale = np.abs(col).max()
+        assert scale > 0 or name.startswith("params:") or jac.solution.lifted_heads, name
+        err = np.abs(fd - col).max()
+        assert err <= 1e-6 * max(scale, 1e-12), (name, err, scale)
+
+
+def test_complex_assembly_equals_assemble():
+    for case in [footqp.LoadCase(alpha_deg=1.0, beta_deg=2.0, floor_offset_cm=(0, .1, 0, 0, .2)),
+                 footqp.LoadCase(heel_height_cm=6.0, alpha_deg=tuple(range(1, 11)),
+                                 kinematics="exact", metatarsal_model="section"),
+                 footqp.LoadCase(heel_height_cm=3.0, alpha_deg=3.0, metatarsals="rigid")]:
+        foot = footqp.assemble(PARAMS, case)
+        F = cx.foot_level(cx.numeric_values(PARAMS), PARAMS, case.metatarsals,
+                          case.metatarsal_model, 24)
+        H, g, arm = cx.row_level(F, np.array([case.heel_height_cm]), np.array([case.beta_deg]),
+                                 joint_alphas(PARAMS, case.alpha_deg)[None],
+                                 np.array([case.floor_offset_cm]), case.kinematics,
+                                 PARAMS.heel_angle_rule)
+        np.testing.assert_allclose(H[0].real, foot.hessian, rtol=0,
+                                   atol=1e-14 * np.abs(foot.hessian).max())
+        np.testing.assert_allclose(g[0].real, foot.linear, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(arm[0].real, foot.arm, rtol=0, atol=1e-15)
+
+
+def test_bone_compliance_derivative_by_cut_position():
+    """The cut positions move the outputs by ~1e-17 per cm or less (below a central difference's
+    noise): check their complex step on the bone compliance itself instead."""
+    from footqp.compliance import section_metatarsal_compliance
+
+    for idx in [(1, 1), (0, 0), (2, 4)]:
+        v = cx.numeric_values(PARAMS)
+        eps = 1e-30
+        v["cut_position_cm"][idx] += 1j * eps
+        bone = cx._section_bones(v, 24, PARAMS.total_load_N, PARAMS.foot_length_cm)
+        exact = bone.imag / eps
+        t = 1e-4
+        cs = []
+        for sign in (1, -1):
+            cut = np.array(PARAMS.cut_position_cm)
+            cut[idx] += sign * t
+            c = section_metatarsal_compliance(PARAMS.replace(cut_position_cm=cut))
+            cs.append(np.stack([c.A, c.B, c.C, c.D]))
+        fd = (cs[0] - cs[1]) / (2 * t)
+        assert np.abs(exact).max() > 0
+        np.testing.assert_allclose(exact, fd, rtol=0, atol=1e-6 * np.abs(exact).max())
+
+
+def test_offset_columns_sum_to_zero_with_heel_share():
+    """A uniform support changes nothing when the heel share is prescribed."""
+    case = footqp.LoadCase(heel_load=0.2, alpha_deg=2.0, beta_deg=1.0)
+    jac = jacobian(PARAMS, case, [f"floor_offset_cm:{j}" for j in range(1, 6)])
+    np.testing.assert_allclose(jac.matrix.sum(axis=1), 0.0, atol=1e-12)
+
+
+def _at_liftoff():
+    """Case 24's foot with beta where head 5 is exactly at lift-off (R5 = 0, zero gap).
+
+    R5 of the bilateral solution is affine in tan(beta) (beta changes only q), so two
+    bilateral solves give the root exactly."""
+    base = paper_case(24)
+    r = [solve_bilateral(footqp.assemble(PARAMS, base.replace(beta_deg=b))).R[4]
+         for b in (0.0, -1.0)]
+    t1 = np.tan(np.deg2rad(-1.0))
+    tan_star = -r[0] * t1 / (r[1] - r[0])
+    return base.replace(beta_deg=float(np.rad2deg(np.arctan(tan_star))))
+
+
+def test_degenerate_point_one_sided_derivatives():
+    case = _at_liftoff()
+    names = ["beta_deg", "heel_height_cm", "alpha_deg"]
+    jac = jacobian(PARAMS, case, names, solver=SOLVER)
+    assert jac.degenerate == ("R5 >= 0",)
+    y0, _ = _outputs(PARAMS, case)
+    for k, name in enumerate(names):
+        t = 1e-6
+        right = (_outputs(*_perturbed(PARAMS, case, name, t))[0] - y0) / t
+        left = (y0 - _outputs(*_perturbed(PARAMS, case, name, -t))[0]) / t
+        scale = np.abs(jac.matrix[:, k]).max()
+        # one-sided differences carry an O(t) truncation error (the map is smooth on
+        # each side of the kink)
+        assert np.abs(right - jac.matrix[:, k]).max() <= 1e-5 * scale, name
+        assert np.abs(left - jac.left[:, k]).max() <= 1e-5 * scale, name
+    # the kink is real: R5 grows on one side of beta only
+    assert jac["R5", "beta_deg"] * jac.left[4, 0] == 0.0
+    assert max(abs(jac["R5", "beta_deg"]), abs(jac.left[4, 0])) > 1e-3
+    # an arbitrary direction
+    d = np.array([0.3, -0.2, 0.5])
+    t = 1e-6
+    c = case.replace(beta_deg=case.beta_deg + t * d[0],
+                     heel_height_cm=case.heel_height_cm + t * d[1],
+                     alpha_deg=case.alpha_deg + t * d[2])
+    fd = (_outputs(PARAMS, c)[0] - y0) / t
+    np.testing.assert_allclose(jac.directional(d), fd, rtol=0,
+                               atol=1e-5 * np.abs(fd).max())
+    np.testing.assert_allclose(jac.directional({"beta_deg": 1.0}), jac.matrix[:, 0],
+                               rtol=0, atol=1e-14)
+    assert "left" in jac.as_dict()
+
+
+@pytest.mark.parametrize("mode", ["share", "moment", "heel_up"])
+def test_batched_equals_single(mode):
+    rng = np.random.default_rng(11)
+    N = 12
+    beta = rng.uniform(-3, 3, N)
+    alpha = rng.uniform(0.5, 5, N)
+    support = np.zeros((N, 5))
+    support[:, 1] = rng.uniform(0, 0.3, N)
+    kw, name = {"share": ({"heel_load": rng.uniform(0, 0.5, N)}, "heel_load"),
+                "moment": ({"moment": rng.uniform(0.15, 0.35, N)}, "moment"),
+                "heel_up": ({"heel_height_cm": rng.uniform(1, 9, N)}, "heel_height_cm")}[mode]
+    wrt = ["beta_deg", name, "alpha_deg", "floor_offset_cm:2", "params:head_x_cm[1]"]
+    for alpha_arg in (alpha, 2.0):  # random feet, then one fixed foot
+        batch = footqp.solve_many(PARAMS, beta_deg=beta, alpha_deg=alpha_arg,
+                                  floor_offset_cm=support, jacobian=wrt, chunk_size=5, **kw)
+        assert batch.jacobian.matrix.shape == (N, 12, len(wrt))
+        for i in range(N):
+            fields = {k: float(v[i]) for k, v in kw.items()}
+            case = footqp.LoadCase(beta_deg=beta[i], alpha_deg=float(np.broadcast_to(
+                alpha_arg, (N,))[i]), floor_offset_cm=tuple(support[i]), **fields)
+            one = jacobian(PARAMS, case, wrt, solver=SOLVER)
+            np.testing.assert_allclose(batch.jacobian.matrix[i], one.matrix, rtol=0,
+                                       atol=1e-12)
+            assert bool(batch.jacobian.degenerate[i]) == bool(one.degenerate)
+
+
+def test_batched_degenerate_row_gets_right_derivative():
+    case = _at_liftoff()
+    wrt = ["beta_deg", "alpha_deg"]
+    batch = footqp.solve_many(PARAMS, heel_height_cm=case.heel_height_cm,
+                              beta_deg=[case.beta_deg, 0.0], alpha_deg=case.alpha_deg,
+                              metatarsals=case.metatarsals, jacobian=wrt)
+    one = jacobian(PARAMS, case, wrt, solver=SOLVER)
+    assert batch.jacobian.degenerate.tolist() == [True, False]
+    np.testing.assert_allclose(batch.jacobian.matrix[0], one.matrix, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "case, wrt, match",
+    [
+        (footqp.LoadCase(moment=0.3, alpha_deg=1.0), ["heel_load"], "prescribes the moment"),
+        (footqp.LoadCase(heel_load=0.2, alpha_deg=1.0), ["moment"], "does not prescribe"),
+        (footqp.LoadCase(heel_load=0.2, alpha_deg=1.0), ["heel_height_cm"], "heel share"),
+        (footqp.LoadCase(heel_height_cm=5, alpha_deg=1.0), ["heel_load"], "heel is up"),
+        (footqp.LoadCase(alpha_deg=1.0), ["beta"], "valid inputs: beta_deg"),
+        (footqp.LoadCase(alpha_deg=1.0), ["joint_alpha_deg:knee"], "joints are"),
+        (footqp.LoadCase(alpha_deg=1.0), ["floor_offset_cm:6"], "heads are 1..5"),
+        (footqp.LoadCase(alpha_deg=1.0), ["params:head_x_cm[7]"], "shape"),
+        (footqp.LoadCase(alpha_deg=1.0), ["params:aponeurosis_length_cm[0]"], "rule"),
+        (footqp.LoadCase(alpha_deg=1.0), ["beta_deg", "beta_deg"], "twice"),
+        (footqp.LoadCase(alpha_deg=1.0), [], "at least one"),
+    ],
+)
+def test_bad_inputs(case, wrt, match):
+    with pytest.raises(JacobianError, match=match):
+        jacobian(PARAMS, case, wrt)
+
+
+def test_batch_bad_inputs_name_the_row():
+    with pytest.raises(JacobianError, match="row 1: heel_height_cm"):
+        footqp.solve_many(PARAMS, heel_load=[0.0, 0.3], alpha_deg=1.0,
+                          jacobian=["heel_height_cm"])
+    with pytest.raises(JacobianError, match="valid inputs"):
+        footqp.solve_many(PARAMS, alpha_deg=1.0, jacobian=["nope"])
+
+
+def test_cli_json_jacobian(capsys):
+    assert main(["solve", "--case", "20", "--json", "--jacobian",
+                 "beta_deg,heel_height_cm"]) == 0
+    out = json.loads(capsys.readouterr().out)["jacobian"]
+    ref = jacobian(PARAMS, paper_case(20), ["beta_deg", "heel_height_cm"])
+    assert out["inputs"] == ["beta_deg", "heel_height_cm"]
+    assert out["outputs"] == list(ref.outputs)
+    np.testing.assert_allclose(out["matrix"], ref.matrix, rtol=0, atol=1e-12)
+    assert out["degenerate"] == []
+    assert main(["solve", "--case", "20", "--jacobian", "heel_load"]) == 2
+    assert "footqp: error:" in capsys.readouterr().err
