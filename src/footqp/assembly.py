@@ -29,6 +29,7 @@ __all__ = [
     "FootTerms",
     "aponeurosis_constants",
     "assemble",
+    "case_hessians",
     "contact_hessian",
     "contact_linear",
     "flexibility_hessian",
@@ -165,7 +166,8 @@ def _hessian(G, p, sin, diag, kinematics: str) -> np.ndarray:
         H = 0.5 * (H + np.swapaxes(H, -1, -2))
     else:
         H = G * (p[..., :, None] * p[..., None, :])
-    return H + diag
+    H += diag
+    return H
 
 
 def contact_hessian(A, B, C, D, theta, stiffness, kinematics: str) -> np.ndarray:
@@ -349,6 +351,30 @@ def _foot_terms(params, metatarsals, metatarsal_model, n_points) -> FootTerms:
     _readonly(*(getattr(terms, f) for f in terms.__dataclass_fields__
                 if isinstance(getattr(terms, f), np.ndarray)))
     return terms
+
+
+def case_hessians(terms: FootTerms, alpha_rad, theta, kinematics: str) -> np.ndarray:
+    """Contact Hessians ``(N, 10, 10)`` of ``N`` cases of one foot, batched.
+
+    ``alpha_rad`` is ``(N,)`` (one alpha for every joint) or ``(N, J)`` (per joint),
+    ``theta`` ``(N, 5)``.  The same arithmetic as :func:`assemble` (the flexibility
+    ``alpha * units_sum + bones``, or ``alpha @ units + bones`` symmetrised, then
+    :func:`flexibility_hessian`), so :func:`footqp.solve_many` and one-at-a-time
+    solves start from the same numbers.
+    """
+    alpha_rad = np.asarray(alpha_rad, float)
+    bone = terms.bone_flat[100:]
+    if alpha_rad.ndim == 1:
+        G = alpha_rad[:, None] * terms.units_sum[100:]
+        G += bone
+        G = G.reshape(-1, 10, 10)
+    else:
+        G = (alpha_rad @ terms.units[:, 100:] + bone).reshape(-1, 10, 10)
+        G = 0.5 * (G + np.swapaxes(G, -1, -2))
+    theta = np.asarray(theta, float)
+    cos = np.cos(theta)
+    sin = np.sin(theta) if kinematics == "exact" else None
+    return _hessian(G, _ray_scale(cos), sin, terms.inv_stiffness_diag, kinematics)
 
 
 def _alpha_rad(params: FootParameters, alpha_deg):

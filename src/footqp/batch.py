@@ -20,25 +20,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .assembly import (
-    aponeurosis_constants,
-    contact_hessian,
+    case_hessians,
     contact_linear,
     floor_offsets,
+    foot_terms,
     moment_arms,
     ray_angles,
 )
-from .compliance import (
-    DEFAULT_QUADRATURE_POINTS,
-    joint_alphas,
-    joint_compliance,
-    metatarsal_compliance,
-)
+from .compliance import DEFAULT_QUADRATURE_POINTS, joint_alphas
 from .errors import IndeterminateError, LoadCaseError, SolverError
 from .formulation import moment_equality
 from .loadcase import KINEMATICS, METATARSAL_MODELS, METATARSALS
 from .parameters import N_RAYS, FootParameters
 from .solvers.batch import BatchKKT, SharedKKT, solve_batch
-from .units import Scales
 
 __all__ = ["BatchSolution", "iter_solve_many", "solve_many"]
 
@@ -157,6 +151,8 @@ def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache) -> BatchK
                 cache.clear()  # bounded memory
             P = hessian(first[g : g + 1])[0]
             shared = cache[key] = SharedKKT(P, A, G)
+        if len(rows) == q.shape[0]:  # one foot: its rows in order, nothing to regroup
+            return solve_batch(shared.P, q, A, b, G, hh, shared=shared)
         parts.append((rows, solve_batch(shared.P, q[rows], A, b[rows], G, hh[rows],
                                         shared=shared)))
     m = q.shape[0]
@@ -275,24 +271,13 @@ def iter_solve_many(
         else:
             joint_alpha = None  # one alpha per case, in cols["alpha_deg"]
 
-    sc = Scales(params.total_load_N, params.foot_length_cm)
-    # Joint term of each joint for alpha = 1 rad per unit moment (eqs. 9-11).
-    unit = []
-    for j in range(len(names)):
-        e = np.zeros(len(names))
-        e[j] = 1.0
-        c = joint_compliance(params, e)
-        unit.append(np.stack([c.A, c.B, c.C, c.D]))
-    unit = np.stack(unit)  # (J, 4, 5, 5)
-    unit_sum = unit.sum(axis=0)
-    bone = np.zeros((4, N_RAYS, N_RAYS))
-    if metatarsals == "flexible":
-        c = metatarsal_compliance(params, metatarsal_model, n_points)
-        bone = np.stack([c.A, c.B, c.C, c.D])
-    span = params.head_x_cm - params.heel_x_cm
-    x0 = sc.length(params.head_x_cm)
-    xR = float(sc.length(params.heel_x_cm))
-    k, v = aponeurosis_constants(params)
+    # The case-independent terms (unit joint terms for alpha = 1 rad per unit moment,
+    # eqs. 9-11, bones, aponeurosis, scales), computed once per parameter set.
+    terms = foot_terms(params, metatarsals, metatarsal_model, n_points)
+    span = terms.span_cm
+    x0 = terms.head_x
+    xR = terms.heel_arm
+    k, v = terms.stiffness, terms.windlass
     mode_moment = moment is not None
     shared_cache: dict[bytes, SharedKKT] = {}
     jac_inputs = None
@@ -375,14 +360,9 @@ def iter_solve_many(
             hh = np.zeros((m, 0))
 
         def hessian(rows, alpha_deg=a, theta=theta):
-            """Hessians of the given rows (one per row), eq. (12) then P'GP."""
-            alpha_rad = np.deg2rad(alpha_deg[rows])
-            if alpha_rad.ndim == 1:
-                comp = alpha_rad[:, None, None, None] * unit_sum + bone
-            else:
-                comp = np.einsum("nj,jcab->ncab", alpha_rad, unit) + bone
-            return contact_hessian(comp[:, 0], comp[:, 1], comp[:, 2], comp[:, 3],
-                                   theta[rows], k, kinematics)
+            """Hessians of the given rows (one per row), eq. (12) then P'GP: the
+            arithmetic of :func:`footqp.assemble` (:func:`case_hessians`)."""
+            return case_hessians(terms, np.deg2rad(alpha_deg[rows]), theta[rows], kinematics)
 
         # Rows that share heel height and alpha share the Hessian: solve each such
         # foot with cached KKT inverses (grids repeat a foot over many betas).

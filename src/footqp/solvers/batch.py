@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._batch_kernel import NEED_MAP, SINGULAR, UNSETTLED, active_set_rows
+
 __all__ = ["BatchKKT", "SharedKKT", "kkt_residual_max", "solve_batch"]
 
 
@@ -113,12 +115,19 @@ class SharedKKT:
         return len(self._cache)
 
 
-def _rhs(q, b, h, bounds, ineq):
-    rhs = np.concatenate([-q, b, h], axis=-1)
-    n, me = q.shape[-1], b.shape[-1]
-    rhs[..., :n] = np.where(bounds, 0.0, rhs[..., :n])
-    rhs[..., n + me :] = np.where(ineq, rhs[..., n + me :], 0.0)
-    return rhs
+def _map_table(shared: SharedKKT, bits: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(maps, slot)`` for the kernel: the cached inverses stacked, and per active-set
+    code its index in ``maps``, -1 when not computed yet, -2 when singular."""
+    slot = np.full(1 << bits, -1, np.int64)
+    found = [(c, m) for c, m in shared._cache.items() if m is not None]
+    for c, m in shared._cache.items():
+        if m is None:
+            slot[c] = -2
+    for i, (c, _) in enumerate(found):
+        slot[c] = i
+    s = shared.n + shared.me + shared.mi
+    maps = (np.stack([m for _, m in found]) if found else np.zeros((0, s, s + shared.n)))
+    return maps, slot
 
 
 def solve_batch(
@@ -169,74 +178,29 @@ def solve_batch(
     y = np.zeros((N, me))
     z = np.zeros((N, mi))
     iterations = np.zeros(N, np.int32)
-    pending = np.arange(N)
-    stuck: list[np.ndarray] = []
-    K_full = None
-    for _ in range(max_iter):
-        if pending.size == 0:
-            break
-        every = pending.size == N  # first pass: whole arrays, no gathers
-        rows = slice(None) if every else pending
-        bp, ip = bounds[rows], ineq[rows]
-        rhs = _rhs(q[rows], b[rows], h[rows], bp, ip)
-        if is_shared:
-            codes = shared.code(bp, ip)
-            order = np.argsort(codes, kind="stable")
-            sorted_codes = codes[order]
-            cuts = np.flatnonzero(np.diff(sorted_codes)) + 1
-            starts = np.concatenate([[0], cuts])
-            ends = np.concatenate([cuts, [len(codes)]])
-            rhs_sorted = rhs[order]
-            out_sorted = np.empty((len(codes), rhs.shape[1] + n))
-            for a, e in zip(starts, ends, strict=True):
-                f = order[a]
-                m = shared.inverse(int(sorted_codes[a]), bp[f], ip[f])
-                if m is None:
-                    out_sorted[a:e] = np.nan  # -> single-QP method below
-                else:
-                    np.matmul(rhs_sorted[a:e], m, out=out_sorted[a:e])
-            out = np.empty_like(out_sorted)
-            out[order] = out_sorted
-            sol = out[:, : rhs.shape[1]]
-            grad_shared = out[:, rhs.shape[1] :] + q[rows]
-        else:
-            if K_full is None:
-                K_full, _ = _masked_kkt(P, A, G, np.zeros((N, n), bool), np.ones((N, mi), bool))
-            K = K_full if every else K_full[pending]
-            off = np.concatenate([bp, ~ip], axis=1)
-            if off.any():
-                keep = np.ones((len(pending), n + me + mi))
-                keep[:, :n] = ~bp
-                keep[:, n + me :] = ip
-                K = K * keep[:, :, None] * keep[:, None, :]
-                diag = np.einsum("kii->ki", K)
-                diag += 1.0 - keep
-            try:
-                sol = np.linalg.solve(K, rhs[..., None])[..., 0]
-            except np.linalg.LinAlgError:
-                sol = np.full_like(rhs, np.nan)
-                for k in range(K.shape[0]):
-                    try:
-                        sol[k] = np.linalg.solve(K[k], rhs[k])
-                    except np.linalg.LinAlgError:
-                        pass
-        xs, ys, zs = sol[:, :n], sol[:, n : n + me], sol[:, n + me :]
-        x[rows], y[rows], z[rows] = xs, ys, zs
-        iterations[rows] += 1
-        Pp = P[rows] if P.ndim == 3 else P
-        Ap = A[rows] if A.ndim == 3 else A
-        Gp = G[rows] if G.ndim == 3 else G
-        grad = grad_shared if is_shared else _grad(Pp, Ap, Gp, xs, ys, zs, q[rows])
-        slack = h[rows] - _matvec(Gp, xs) if mi else np.zeros((len(pending), 0))
-        tol = tol_all[rows]
-        nb = np.where(bp, grad > tol, xs < -tol)
-        ni = np.where(ip, zs > tol, slack < -tol)
-        finite = np.isfinite(sol).all(axis=1)
-        done = finite & (nb == bp).all(axis=1) & (ni == ip).all(axis=1)
-        bounds[rows] = np.where(finite[:, None], nb, bp)
-        ineq[rows] = np.where(finite[:, None], ni, ip)
-        stuck.append(pending[~finite])  # singular KKT on this set: single-QP method
-        pending = pending[~(done | ~finite)]
+    status = np.zeros(N, np.int8)
+    need = np.zeros(N, np.int64)
+    P3, A3, G3 = (M if M.ndim == 3 else M[None] for M in (P, A, G))
+    q, b, h = (np.ascontiguousarray(v) for v in (q, b, h))
+    rows = np.arange(N)
+    tol = np.ascontiguousarray(tol_all[:, 0])
+    if is_shared:
+        # One inverse per active set met (SharedKKT, numpy); the kernel stops a row at
+        # a set not in the table yet, the missing inverses are added, the rows resume.
+        while rows.size:
+            maps, slot = _map_table(shared, n + mi)
+            active_set_rows(P3, A3, G3, q, b, h, tol, rows, bounds, ineq, True, maps, slot,
+                            max_iter, x, y, z, iterations, status, need)
+            rows = rows[status[rows] == NEED_MAP]
+            for code in np.unique(need[rows]):
+                bits = (int(code) >> np.arange(n + mi)) & 1 == 1
+                shared.inverse(int(code), bits[:n], bits[n:])
+    else:
+        empty_maps, empty_slot = np.zeros((0, 1, 1)), np.zeros(0, np.int64)
+        active_set_rows(P3, A3, G3, q, b, h, tol, rows, bounds, ineq, False, empty_maps,
+                        empty_slot, max_iter, x, y, z, iterations, status, need)
+    pending = np.flatnonzero(status == UNSETTLED)
+    stuck = [np.flatnonzero(status == SINGULAR)]  # singular KKT on a set: single-QP method
 
     fallback = np.zeros(N, bool)
     pending = np.concatenate([pending, *stuck]).astype(int)
