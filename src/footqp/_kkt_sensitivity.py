@@ -66,6 +66,7 @@ class _Rows:
     R0: np.ndarray  # (m,)
     units: np.ndarray | None = None
     foot: dict | None = None  # real foot_level terms, when first needed
+    shared: object | None = None  # SharedKKT of the shared (P, A, G), if any
 
 
 @dataclass
@@ -202,11 +203,57 @@ def _outputs(rows: _Rows, derivs: list[_Deriv], dx: np.ndarray) -> np.ndarray:
 def _solve_active(rows: _Rows, rhs: np.ndarray) -> np.ndarray:
     """Solve the masked KKT systems of the certified active sets: ``(m, s, k)``."""
     n, me = rows.x.shape[1], rows.A.shape[0]
-    K, _ = _masked_kkt(rows.P, rows.A, rows.G, rows.bounds, rows.ineq)
     rhs = rhs.copy()
     rhs[:, :, :n] *= ~rows.bounds[:, None, :]
     rhs[:, :, n + me:] *= rows.ineq[:, None, :]
-    return np.linalg.solve(K, np.swapaxes(rhs, 1, 2))
+    shared = rows.shared
+    if shared is None or rows.P.ndim != 2:
+        K, _ = _masked_kkt(rows.P, rows.A, rows.G, rows.bounds, rows.ineq)
+        return np.linalg.solve(K, np.swapaxes(rhs, 1, 2))
+    # one foot: the cached inverse of each active set (as solve_batch), rows grouped by set
+    s = rhs.shape[2]
+    codes = shared.code(rows.bounds, rows.ineq)
+    order = np.argsort(codes, kind="stable")
+    cuts = np.flatnonzero(np.diff(codes[order])) + 1
+    out = np.empty_like(rhs)
+    for group in np.split(order, cuts):
+        f = group[0]
+        inv = shared.inverse(int(codes[f]), rows.bounds[f], rows.ineq[f])
+        if inv is None:  # dependent active constraints: a least-squares-free direct solve
+            K, _ = _masked_kkt(rows.P, rows.A, rows.G, rows.bounds[group], rows.ineq[group])
+            out[group] = np.swapaxes(np.linalg.solve(K, np.swapaxes(rhs[group], 1, 2)), 1, 2)
+        else:
+            out[group] = rhs[group] @ inv[:, :s]
+    return np.swapaxes(out, 1, 2)
+
+
+def _one_sided_ok(rows: _Rows, weak_b, weak_i, rhs: np.ndarray, sol: np.ndarray,
+                  sign: float) -> np.ndarray:
+    """``(m, k)``: the certified-set derivative ``sign * sol`` is also the one-sided
+    derivative along ``sign * e_k`` (the critical cone's KKT signs hold for it).
+
+    Weakly active constraints often stay weakly active along every direction (a band
+    exactly at slack on an unloaded ray stays so): there the map has no kink and the
+    critical-cone QP is not needed.
+    """
+    n, me = rows.x.shape[1], rows.A.shape[0]
+    dx, dy, dz = sol[:, :n], sol[:, n:n + me], sol[:, n + me:]
+    P = rows.P
+    Hdx = np.einsum("ij,mjk->mik", P, dx) if P.ndim == 2 else np.einsum("mij,mjk->mik", P, dx)
+    dw = Hdx + np.einsum("ei,mek->mik", rows.A, dy) - np.swapaxes(rhs[:, :, :n], 1, 2)
+    if rows.G.shape[0]:
+        dw += np.einsum("ei,mek->mik", rows.G, dz)
+    scale = np.maximum(np.abs(sol).max(axis=1), np.abs(rhs).max(axis=2))[:, None, :]
+    tol = 1e-9 * np.maximum(scale, 1e-300)
+    act = rows.bounds[:, :, None]
+    ok = ~weak_b[:, :, None] | np.where(act, sign * dw >= -tol, sign * dx >= -tol)
+    ok = ok.all(axis=1)
+    if rows.G.shape[0]:
+        Gdx = np.einsum("ei,mik->mek", rows.G, dx)
+        oki = ~weak_i[:, :, None] | np.where(rows.ineq[:, :, None], sign * dz >= -tol,
+                                              sign * Gdx <= tol)
+        ok &= oki.all(axis=1)
+    return ok
 
 
 def _weak(rows: _Rows) -> tuple[np.ndarray, np.ndarray]:

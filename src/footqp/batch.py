@@ -412,6 +412,7 @@ def iter_solve_many(
                 metatarsal_model=metatarsal_model, n_points=n_points, heel_height_cm=h,
                 beta_deg=beta, alpha_rad=alpha_rad, support_cm=support, moment_mode=mode_moment,
                 r0=r0, theta=theta, xR=xR, res=res, P=hess, A=A, G=G, h=hh, R0=R0,
+                shared=shared_cache.get(feet[0].tobytes()) if few and len(feet) == 1 else None,
             )
             jac = batch_jacobian(jac_inputs, rows, first_row=start)
         yield BatchSolution(

@@ -53,6 +53,7 @@ from ._kkt_sensitivity import (
     _derivative,
     _directional,
     _Input,
+    _one_sided_ok,
     _outputs,
     _rhs,
     _Rows,
@@ -334,18 +335,21 @@ def jacobian(
     rhs = _rhs(rows, derivs)
     weak_b, weak_i = _weak(rows)
     names = _constraint_names(weak_b[0], weak_i[0])
-    if not names:
-        sol = _solve_active(rows, rhs)
-        matrix = _outputs(rows, derivs, sol[:, :n, :])[0]
-        left = matrix
-    else:
+    sol = _solve_active(rows, rhs)
+    matrix = _outputs(rows, derivs, sol[:, :n, :])[0]
+    left = matrix
+    if names:
         k = len(inputs)
         eye = np.eye(k)
         weak = (weak_b[0], weak_i[0])
-        matrix = np.column_stack([_directional(rows, derivs, rhs, weak, eye[i])
-                                  for i in range(k)])
-        left = np.column_stack([-_directional(rows, derivs, rhs, weak, -eye[i])
-                                for i in range(k)])
+        right_ok = _one_sided_ok(rows, weak_b, weak_i, rhs, sol, 1.0)[0]
+        left_ok = _one_sided_ok(rows, weak_b, weak_i, rhs, sol, -1.0)[0]
+        matrix, left = matrix.copy(), matrix.copy()
+        for i in range(k):
+            if not right_ok[i]:
+                matrix[:, i] = _directional(rows, derivs, rhs, weak, eye[i])
+            if not left_ok[i]:
+                left[:, i] = -_directional(rows, derivs, rhs, weak, -eye[i])
     for a in (matrix, left):
         a.setflags(write=False)
     return Jacobian(
@@ -421,18 +425,21 @@ def batch_jacobian(inputs: list[_Input], rows: _Rows, *, first_row: int = 0) -> 
     if degenerate.any():
         k = len(inputs)
         eye = np.eye(k)
-        for r in np.flatnonzero(degenerate):
+        ok = np.ones((len(degenerate), k), bool)
+        d = np.flatnonzero(degenerate)
+        ok[d] = _one_sided_ok(_take(rows, d), weak_b[d], weak_i[d], rhs[d], sol[d], 1.0)
+        for r in np.flatnonzero(degenerate & ~ok.all(axis=1)):  # a real kink: the cone QP
             one = _row(rows, r)
             d1 = [_derivative(one, i) for i in inputs]
             rhs1 = _rhs(one, d1)
             weak = (weak_b[r], weak_i[r])
-            matrix[r] = np.column_stack([_directional(one, d1, rhs1, weak, eye[i])
-                                         for i in range(k)])
+            for i in np.flatnonzero(~ok[r]):
+                matrix[r, :, i] = _directional(one, d1, rhs1, weak, eye[i])
     return BatchJacobian(tuple(i.name for i in inputs), OUTPUTS, matrix, degenerate)
 
 
-def _row(rows: _Rows, r: int) -> _Rows:
-    """Row ``r`` of ``rows`` as a one-case ``_Rows``."""
+def _take(rows: _Rows, idx) -> _Rows:
+    """The cases ``idx`` (an index array or a slice) of ``rows``."""
     out = {}
     for f in rows.__dataclass_fields__:
         v = getattr(rows, f)
@@ -441,13 +448,18 @@ def _row(rows: _Rows, r: int) -> _Rows:
         elif f == "P" and v.ndim == 2:
             out[f] = v
         else:
-            out[f] = v[r:r + 1]
+            out[f] = v[idx]
     return _Rows(**out)
+
+
+def _row(rows: _Rows, r: int) -> _Rows:
+    """Case ``r`` of ``rows`` as a one-case ``_Rows``."""
+    return _take(rows, slice(r, r + 1))
 
 
 def batch_rows(params: FootParameters, *, kinematics, metatarsals, metatarsal_model, n_points,
                heel_height_cm, beta_deg, alpha_rad, support_cm, moment_mode, r0, theta, xR,
-               res, P, A, G, h, R0) -> _Rows:
+               res, P, A, G, h, R0, shared=None) -> _Rows:
     """Gather what :func:`batch_jacobian` needs from one solved chunk of ``solve_many``."""
     from .assembly import moment_arms
 
@@ -462,4 +474,5 @@ def batch_rows(params: FootParameters, *, kinematics, metatarsals, metatarsal_mo
         theta=theta, arm=moment_arms(params, theta), xR=float(xR), x=res.x, y=res.y, z=res.z,
         w=res.w, bounds=res.bounds, ineq=res.ineq, P=P, A=np.asarray(A, float),
         G=np.asarray(G, float), h=np.asarray(h, float), R0=np.asarray(R0, float),
+        shared=shared,
     )
