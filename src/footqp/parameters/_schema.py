@@ -293,7 +293,8 @@ def _culprit(candidates: Mapping[str, tuple[float, float]]) -> str:
     """The field whose value is farthest, in decades, from the paper's (for messages)."""
     def decades(item):
         value, reference = item[1]
-        return abs(math.log10(abs(value) / reference)) if value != 0 else math.inf
+        # log of each factor apart: abs(value) / reference may underflow to 0
+        return abs(math.log10(abs(value)) - math.log10(reference)) if value != 0 else math.inf
 
     return max(candidates.items(), key=decades)[0]
 
