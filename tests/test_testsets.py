@@ -42,7 +42,7 @@ def all_sets(paper, population, stiff):
 
 
 def test_sizes(paper, population, stiff):
-    assert isinstance(paper, TestSet) and len(paper) == 56
+    assert isinstance(paper, TestSet) and len(paper) == 42
     assert paper.names[0] == "paper-1-paper" and paper.names[-1] == "paper-28-exact"
     assert len(population) == N_POP
     kinds = [p.kind for p in population]
@@ -51,6 +51,28 @@ def test_sizes(paper, population, stiff):
     for ts in (paper, population, stiff):
         assert len(set(ts.names)) == len(ts)
         assert all(isinstance(p, TestProblem) for p in ts)
+
+
+def test_paper_set_has_no_duplicates(paper):
+    """The 14 heel-down cases give one QP under both kinematics: each is kept once (its
+    ``paper`` name); every heel-up case stays under both, with a different QP."""
+    from footqp.assembly import assemble
+    from footqp.cases import CASE_NUMBERS, paper_case
+    from footqp.formulation import contact_qp
+
+    down = [n for n in CASE_NUMBERS if paper_case(n).heel_down]
+    assert len(down) == 14
+    for n in CASE_NUMBERS:
+        assert f"paper-{n}-paper" in paper.names
+        assert (f"paper-{n}-exact" in paper.names) == (n not in down)
+        qps = [contact_qp(assemble(paper[0].params, paper_case(n, kinematics=k)))
+               for k in ("paper", "exact")]
+        same = all(np.array_equal(getattr(qps[0], a), getattr(qps[1], a)) for a in "PqAbGh")
+        assert same == (n in down)
+    for i, a in enumerate(paper):
+        for b in paper.problems[i + 1:]:
+            assert not (np.array_equal(a.qp.P, b.qp.P) and np.array_equal(a.qp.q, b.qp.q)
+                        and np.array_equal(a.qp.b, b.qp.b)), (a.name, b.name)
 
 
 def test_population_is_deterministic(population):

@@ -2,7 +2,8 @@
 
 Three sets, each a :class:`TestSet` of :class:`TestProblem` items:
 
-* :func:`paper_testset` -- the 28 cases of Table 1 under both kinematics (56 QPs);
+* :func:`paper_testset` -- the 28 cases of Table 1 under both kinematics, the 14
+  heel-down cases (the same QP under both) once (42 QPs);
 * :func:`population_testset` -- perturbed feet and load cases (seeded), including a
   handful of *degenerate* cases built on purpose: a head exactly at lift-off
   (``R_j = 0`` with zero gap) and a band exactly at slack (``T_j = 0`` with zero
@@ -23,7 +24,7 @@ imported only there).
 >>> from footqp.testsets import paper_testset
 >>> ts = paper_testset()
 >>> len(ts), ts[23].name
-(56, 'paper-24-paper')
+(42, 'paper-24-paper')
 >>> bool(ts[23].residuals.max <= 1e-10)
 True
 """
@@ -241,18 +242,33 @@ def exact_problem(
 
 # ------------------------------------------------------------------------ paper
 def paper_testset(params: FootParameters | None = None) -> TestSet:
-    """The 28 cases of Table 1 under ``"paper"`` and ``"exact"`` kinematics (56 QPs).
+    """The 28 cases of Table 1 under ``"paper"`` and ``"exact"`` kinematics, without
+    duplicates (42 QPs).
 
     Names ``paper-<case>-<kinematics>``; cases 1..28 with paper kinematics first.
-    With the heel down both kinematics give the same QP (kept: the set is 28 x 2).
+    With the heel down both kinematics give the same QP (eq. 5's ``sin theta`` terms
+    vanish): the 14 heel-down cases appear once, as ``paper-<case>-paper``, so a
+    benchmark does not count the same problem twice.  A problem is dropped only if
+    its QP data equal an earlier one's exactly.
     """
     params = load_parameters() if params is None else params
-    items = [
-        exact_problem(f"paper-{n}-{k}", params, paper_case(n, kinematics=k), kind="paper")
-        for k in KINEMATICS
-        for n in CASE_NUMBERS
-    ]
+    items: list[TestProblem] = []
+    for k in KINEMATICS:
+        for n in CASE_NUMBERS:
+            case = paper_case(n, kinematics=k)
+            foot = assemble(params, case)
+            qp = contact_qp(foot)
+            if any(_same_qp(qp, other.qp) for other in items):
+                continue
+            items.append(exact_problem(f"paper-{n}-{k}", params, case, kind="paper",
+                                       foot=foot))
     return TestSet("paper", tuple(items))
+
+
+def _same_qp(a: QuadraticProgram, b: QuadraticProgram) -> bool:
+    """The same problem data, exactly."""
+    return all(np.array_equal(getattr(a, k), getattr(b, k))
+               for k in ("P", "q", "A", "b", "G", "h", "lb"))
 
 
 # ------------------------------------------------------------------- population
