@@ -204,29 +204,52 @@ def test_backward_matches_central_differences(params, label):
             assert abs(g.sum()) <= 1e-6 * np.abs(g).max()
 
 
-def test_backward_matches_footqp_jacobian(params):
+JACOBIAN_CASES = {
+    "heel share": CASES["heel share"],
+    "moment": CASES["moment"],
+    "heel up 6 cm, exact, section, supports": footqp.LoadCase(
+        heel_height_cm=6.0, kinematics="exact", metatarsal_model="section", alpha_deg=3.0,
+        beta_deg=0.5, **({"floor_offset_cm": (0.0, 0.05, 0.02, 0.04, 0.03)}
+                         if HAS_OFFSETS else {})),
+}
+
+
+@pytest.mark.parametrize("label", list(JACOBIAN_CASES))
+def test_backward_matches_footqp_jacobian(params, label):
+    """cvxpy's backward() on the block = footqp.jacobian (H4's implicit differentiation)."""
     sensitivity = pytest.importorskip("footqp.sensitivity")
     pytest.importorskip("diffcp")
-    case = CASES["heel share"]
+    case = JACOBIAN_CASES[label]
     block = cvxpy_block(params, case)
     prob = block.problem()
     prob.solve(**GRADIENT_OPTIONS)
     names = params.joint_names
-    wrt = ("beta_deg", "heel_load", f"joint_alpha_deg:{names[4]}")
-    jac = sensitivity.jacobian(params, case, wrt=wrt)
+    load = [k for k in ("heel_load", "moment") if k in block.parameters]
+    wrt = ["beta_deg", *load, "alpha_deg", f"joint_alpha_deg:{names[4]}",
+           f"joint_alpha_deg:{names[9]}"]
+    if HAS_OFFSETS:
+        wrt += ["floor_offset_cm:2", "floor_offset_cm:5"]
+    jac = sensitivity.jacobian(params, case, wrt=tuple(wrt))
+    assert not jac.degenerate
     matrix = np.asarray(jac.matrix)
     outputs = list(jac.outputs)
-    for j in range(5):
-        block.R.gradient = np.eye(5)[j]
-        block.T.gradient = np.zeros(5)
+    dtan_dbeta = math.radians(1.0) / math.cos(math.radians(case.beta_deg)) ** 2  # per degree
+    P = block.parameters
+    for out_name in ("R1", "R3", "R5", "T2", "T4"):
+        block.R.gradient = np.eye(5)[int(out_name[1]) - 1] if out_name[0] == "R" else np.zeros(5)
+        block.T.gradient = np.eye(5)[int(out_name[1]) - 1] if out_name[0] == "T" else np.zeros(5)
         prob.backward()
-        row = matrix[outputs.index(f"R{j + 1}")]
-        beta = math.radians(case.beta_deg)
-        dtan_dbeta = math.radians(1.0) / math.cos(beta) ** 2  # per degree
-        got = [float(block.parameters["tan_beta"].gradient) * dtan_dbeta,
-               float(block.parameters["heel_load"].gradient),
-               float(block.parameters[f"joint_alpha_deg:{names[4]}"].gradient)]
-        np.testing.assert_allclose(got, row, rtol=1e-6, atol=1e-8)
+        alphas = [float(P[f"joint_alpha_deg:{n}"].gradient) for n in names]
+        got = [float(P["tan_beta"].gradient) * dtan_dbeta,
+               *(float(P[k].gradient) for k in load),
+               sum(alphas),  # alpha_deg moves every joint together
+               alphas[4], alphas[9]]
+        if HAS_OFFSETS:
+            g = np.asarray(P["floor_offset_cm"].gradient)
+            got += [g[1], g[4]]
+        row = matrix[outputs.index(out_name)]
+        np.testing.assert_allclose(got, row, rtol=1e-6, atol=1e-8 * np.abs(matrix).max(),
+                                   err_msg=f"{out_name} wrt {wrt}")
 
 
 def test_bad_input(params):
@@ -243,6 +266,16 @@ def test_bad_input(params):
         block.set(beta_deg=60)
     with pytest.raises(footqp.errors.LoadCaseError, match="unknown joints"):
         block.set(alpha_deg={"big_toe": 1.0})
+    with pytest.raises(footqp.errors.LoadCaseError, match="heel_load"):
+        block.set(heel_load=1.5, beta_deg=1.0)
+    assert block.parameters["heel_load"].value == 0.2  # nothing changed on an error
+    assert block.parameters["tan_beta"].value == math.tan(math.radians(1.0))
+    with pytest.raises(BlockError, match="nonnegative"):
+        block.set(heel_load=-0.1)
+    moment_block = cvxpy_block(params, CASES["moment"])
+    with pytest.raises(footqp.errors.InfeasibleLoadError, match="cannot be balanced"):
+        moment_block.set(moment=5.0)
+    assert moment_block.parameters["moment"].value == 0.5
     p = cp.Parameter(nonneg=True, value=1.0)
     t = block.parameters["tan_beta"]
     with pytest.raises(BlockError, match="not DPP"):

@@ -42,6 +42,7 @@ import numpy as np
 from .assembly import AssembledFoot, assemble, contact_hessian
 from .compliance import joint_alphas, joint_compliance, metatarsal_compliance
 from .errors import FootqpError, LoadCaseError, SolverError
+from .formulation import moment_equality
 from .loadcase import LoadCase
 from .parameters import N_RAYS, FootParameters
 from .units import Scales
@@ -218,12 +219,12 @@ class FootBlock:
             self._eq = lever @ self.R == items["moment"] - heel_arm
             self._ineq = cp.sum(self.R) <= 1.0
             self.R0 = 1.0 - cp.sum(self.R)
-            self.M = items["moment"] + 0.0  # an expression, like the others
+            self.M = items["moment"]  # a Parameter is a (leaf) cvxpy expression
         else:
             r0 = items["heel_load"] if "heel_load" in items else 0.0
             self._eq = cp.sum(self.R) == 1.0 - r0
             self._ineq = None
-            self.R0 = r0 + 0.0 * cp.sum(self.R) if "heel_load" in items else cp.Constant(0.0)
+            self.R0 = items["heel_load"] if "heel_load" in items else cp.Constant(0.0)
             self.M = foot.arm @ self.R + heel_arm * r0
         self._bound_R = self.R >= 0
         self._bound_T = self.T >= 0
@@ -294,11 +295,29 @@ class FootBlock:
         ``params.joint_names`` order, or a mapping joint name -> value; as
         :class:`footqp.LoadCase`).
 
+        The new values are validated together as a :class:`footqp.LoadCase` (and a
+        moment must be one the heel and heads can balance); on an error no Parameter
+        changes.
+
         Raises
         ------
-        UnknownParameterError, BlockError
+        UnknownParameterError, BlockError, LoadCaseError, InfeasibleLoadError
             An unknown name (the valid ones are listed) or a bad value.
         """
+        items = self.parameters
+        saved = {k: p.value for k, p in items.items()}
+        try:
+            self._set(values)
+            case = self.load_case()
+            if case.prescribes_moment:
+                moment_equality(self.foot.arm, self.foot.heel_arm, np.array([case.moment]))
+        except Exception:
+            for k, v in saved.items():
+                items[k].value = v
+            raise
+        return self
+
+    def _set(self, values: Mapping) -> None:
         items = self.parameters
         for name, value in values.items():
             if name == "beta_deg":
@@ -331,7 +350,6 @@ class FootBlock:
                     f"unknown block parameter {name!r}{hint}; set() takes "
                     f"{[*items, *extra]}"
                 )
-        return self
 
     def _alpha_degrees(self, value) -> list[float]:
         """Per-joint degrees from ``alpha_deg`` as LoadCase takes it (validated)."""
