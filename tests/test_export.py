@@ -49,6 +49,10 @@ def test_round_trip_is_exact(params, tmp_path, fmt, label):
     assert head["format_version"] == FORMAT_VERSION
     assert [v["name"] for v in head["variables"]] == list(foot.contact_problem.names)
     assert head["scales"] == {"W_N": params.total_load_N, "L_cm": params.foot_length_cm}
+    # the header's load case rebuilds the same problem
+    again = footqp.assemble(params, footqp.LoadCase(**head["case"]["load_case"]))
+    _same(again.contact_problem, footqp.QuadraticProgram(
+        **{k: getattr(qp, k) for k in ARRAYS}, names=qp.names))
 
 
 def test_round_trip_of_a_generic_problem(tmp_path):

@@ -114,8 +114,19 @@ def contact_problem_header(foot) -> dict[str, Any]:
         "multipliers": {"y": y, "z": z, "w": w},
         "scales": {"W_N": float(foot.params.total_load_N),
                    "L_cm": float(foot.params.foot_length_cm)},
-        "case": {"parameters": foot.params.name, "description": case.describe()},
+        "case": {"parameters": foot.params.name, "description": case.describe(),
+                 "load_case": _jsonable(dataclasses.asdict(case))},
     }
+
+
+def _jsonable(value):
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list, np.ndarray)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _header(qp: QuadraticProgram, extra: Mapping[str, Any] | None) -> dict[str, Any]:
