@@ -40,7 +40,7 @@ from collections.abc import Iterator, Mapping, Sequence
 import numpy as np
 
 from .assembly import AssembledFoot, assemble, contact_hessian
-from .compliance import joint_alphas, joint_compliance, metatarsal_compliance
+from .compliance import Compliance, joint_alphas, joint_compliance, metatarsal_compliance
 from .errors import FootqpError, LoadCaseError, SolverError
 from .formulation import moment_equality
 from .loadcase import LoadCase
@@ -171,10 +171,7 @@ class FootBlock:
         if case.metatarsals == "flexible":
             b = metatarsal_compliance(params, case.metatarsal_model, **kw)
         else:
-            z = np.zeros((n, n))
-            from .compliance import Compliance
-
-            b = Compliance(z, z, z, z)
+            b = Compliance.zero()
         Hb = contact_hessian(b.A, b.B, b.C, b.D, foot.theta, foot.stiffness, case.kinematics)
         self._joint_factors = joint_factors
         self._bone_factor = _factor(Hb)
