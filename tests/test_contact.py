@@ -425,10 +425,16 @@ def test_unpolished_inaccurate_answer_is_refused(solver, foot_params):
     with pytest.raises(SolverError, match="inaccurate answer"):
         footqp.solve(foot_params, case, solver=solver, accuracy="low", polish=False,
                      tolerance=1e-14)
-    # with its default tolerance the unpolished answer is returned, within that tolerance
-    sol = footqp.solve(foot_params, case, solver=solver, accuracy="low", polish=False)
-    assert sol.solver == solver and not sol.polished and sol.polish_change == 0.0
-    assert sol.residuals.max <= 1e-2
+    # with its default tolerance (10 x accuracy, at most 1e-3: the relative certificate)
+    # the unpolished answer is either refused or returned within that tolerance
+    try:
+        sol = footqp.solve(foot_params, case, solver=solver, accuracy="low", polish=False)
+    except SolverError as exc:
+        assert "inaccurate answer" in str(exc) and "> 1e-03" in str(exc)
+    else:
+        assert sol.solver == solver and not sol.polished and sol.polish_change == 0.0
+        assert sol.residuals.max <= 1e-3
+        assert (sol.R >= 0).all() and (sol.T >= 0).all()
     # ... and polishing makes it exact
     exact = footqp.solve(foot_params, case, solver=solver, accuracy="low")
     ref = footqp.solve(foot_params, case, solver="active-set")

@@ -29,16 +29,18 @@ from .assembly import (
 )
 from .compliance import DEFAULT_QUADRATURE_POINTS, joint_alphas
 from .errors import IndeterminateError, LoadCaseError, SolverError
-from .formulation import moment_equality
+from .formulation import _INDETERMINATE as INDETERMINATE_MESSAGE
+from .formulation import determinate, moment_equality
 from .loadcase import KINEMATICS, METATARSAL_MODELS, METATARSALS
 from .parameters import N_RAYS, FootParameters
+from .problem import EXACT_TOLERANCE, check_tolerance
 from .solvers.batch import BatchKKT, SharedKKT, solve_batch
 
 __all__ = ["BatchSolution", "iter_solve_many", "solve_many"]
 
 DEFAULT_CHUNK = 4096
-#: Largest accepted KKT residual per case (non-dimensional).
-BATCH_TOLERANCE = 1e-10
+#: Largest accepted KKT residual per case (relative: :class:`footqp.problem.KKTResiduals`).
+BATCH_TOLERANCE = EXACT_TOLERANCE
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,6 +168,15 @@ def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache) -> BatchK
     return BatchKKT(**out)
 
 
+def _check_determinate(hessians, a, which, offset: int) -> None:
+    """:class:`IndeterminateError` naming the first row whose foot (``hessians[which]``)
+    leaves the forces undetermined (:func:`footqp.formulation.determinate`)."""
+    ok = determinate(hessians, a)[which]
+    if not ok.all():
+        i = int(np.argmin(ok))
+        raise IndeterminateError(f"row {offset + i}: {INDETERMINATE_MESSAGE}")
+
+
 def _column(name: str, value) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim > 1:
@@ -206,6 +217,10 @@ def _prepare_inputs(heel_height_cm, beta_deg, alpha_deg, heel_load, moment, join
         if fo.ndim == 2:
             sizes["floor_offset_cm"] = fo.shape[0]
     n = max(sizes.values(), default=1)
+    if n == 0:  # an empty batch is a caller's slip (a filtered-out table), not a result
+        k = next(iter(sizes))
+        raise LoadCaseError(k, "0 values", "no load cases: every column is empty (give at "
+                            "least one row)")
     for k, s in sizes.items():
         if s != n:
             raise LoadCaseError(k, f"{s} values", f"all columns need the same length ({n})")
@@ -249,6 +264,7 @@ def iter_solve_many(
             raise LoadCaseError(name, value, f"must be one of {allowed}")
     if not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    tolerance = check_tolerance(tolerance)
     n, cols = _prepare_inputs(
         heel_height_cm, beta_deg, alpha_deg, heel_load, moment, joint_alpha_deg,
         floor_offset_cm,
@@ -376,11 +392,15 @@ def iter_solve_many(
                                            return_inverse=True)
             few = len(feet) <= limit
         if few:
-            res = _solve_by_foot(hessian, feet, first, which.reshape(-1), q, A, b, G, hh,
+            which = which.reshape(-1)
+            # the one determinacy rule (footqp.formulation.determinate), per distinct foot
+            _check_determinate(hessian(first), A[0], which, start)
+            res = _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh,
                                  shared_cache)
             hess = None
         else:
             hess = hessian(slice(None))
+            _check_determinate(hess, A[0], np.arange(m), start)
             res = solve_batch(hess, q, A, b, G, hh)
         bad = ~(res.residual <= tolerance)
         if np.any(bad):

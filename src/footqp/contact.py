@@ -11,15 +11,52 @@ from .assembly import AssembledFoot, assemble
 from .errors import SolverError, SolverNotAvailableError
 from .loadcase import LoadCase
 from .parameters import FootParameters
-from .problem import kkt_residuals
+from .problem import EXACT_TOLERANCE, MAX_TOLERANCE, check_tolerance, kkt_residuals
 from .solution import ContactSolution
 
-__all__ = ["DEFAULT_SOLVER", "solve"]
+__all__ = ["DEFAULT_SOLVER", "certify", "solve"]
 
 DEFAULT_SOLVER = "clarabel"
 
-#: Largest KKT residual a polished answer may have (non-dimensional units).
-POLISHED_TOLERANCE = 1e-10
+#: Largest (relative, :class:`~footqp.problem.KKTResiduals`) KKT residual a polished
+#: answer may have.
+POLISHED_TOLERANCE = EXACT_TOLERANCE
+
+
+def default_tolerance(polish: bool, accuracy: str | float = "default") -> float:
+    """The certificate tolerance :func:`solve` uses when none is given.
+
+    Polished: ``1e-10``.  Unpolished: ``10 * accuracy`` clamped to
+    ``[1e-6, 1e-3]`` (``1e-5`` at the backend's default accuracy).
+    """
+    from .solvers import tolerance_of
+
+    if polish:
+        return POLISHED_TOLERANCE
+    acc = tolerance_of(accuracy)
+    return min(MAX_TOLERANCE, max(1e-6, 10 * acc)) if acc is not None else 1e-5
+
+
+def certify(qp, x, y, z, w, tolerance: float):
+    """``(x, y, z, w, residuals)`` as returned, or ``None`` if the certificate fails.
+
+    The point is checked as the backend gave it (so a force below zero by more
+    than the tolerance is refused, not clipped away), then the tiny negatives
+    within the tolerance are clipped (``x >= lb``, ``z, w >= 0``) and the
+    certificate is computed again on exactly the data that will be returned.
+    Returns the failed residuals as the last item with ``None`` data when it fails.
+    """
+    x, y, z, w = (np.asarray(a, dtype=float) for a in (x, y, z, w))
+    raw = kkt_residuals(qp, x, y, z, w)
+    if not raw.max <= tolerance:
+        return None, raw
+    x = np.maximum(x, qp.lb)
+    z = np.maximum(z, 0.0)
+    w = np.maximum(w, 0.0)
+    res = kkt_residuals(qp, x, y, z, w)
+    if not res.max <= tolerance:
+        return None, res
+    return (x, y, z, w), res
 
 
 def solve(
@@ -51,17 +88,29 @@ def solve(
         Solve the KKT system exactly on the backend's active set and verify
         the signs (continuing the active-set iteration if one fails).
     tolerance
-        Largest accepted KKT residual: default ``1e-10`` polished, else
-        ``max(1e-6, 10 * accuracy)``.
+        Largest accepted relative KKT residual (:class:`~footqp.problem.KKTResiduals`):
+        finite, ``> 0`` and ``<= 1e-3``; default ``1e-10`` polished, else ``10 *
+        accuracy`` clamped to ``[1e-6, 1e-3]``.
     fallback
         ``True`` tries ``active-set`` then ``lemke`` if ``solver`` fails; a list
         names the backends to try in order.
+
+    Returns
+    -------
+    ContactSolution
+        Certified on the data it holds: ``R, T`` (clipped to ``>= 0`` only within
+        the tolerance), ``gap``, ``slack`` and the floor multipliers satisfy
+        ``residuals.max <= tolerance``.
 
     Raises
     ------
     SolverError
         Every backend tried failed, or its answer's KKT residuals exceed
         ``tolerance`` (never a silent wrong number).
+    SolverSettingError
+        A tolerance or accuracy that is not finite, ``> 0`` and ``<= 1e-3``.
+    IndeterminateError
+        The forces are not determined (:func:`footqp.formulation.check_determinate`).
     """
     from .solvers import solve_qp, tolerance_of
     from .solvers.polish import polish as polish_result
@@ -84,17 +133,16 @@ def solve(
     else:
         chain = [solver]
     chain = list(dict.fromkeys(chain))
+    tolerance_of(accuracy)  # a bad accuracy is the caller's error, not a backend failure
     if tolerance is None:
-        if polish:
-            tolerance = POLISHED_TOLERANCE
-        else:
-            acc = tolerance_of(accuracy)
-            tolerance = max(1e-6, 10 * acc) if acc is not None else 1e-5
+        tolerance = default_tolerance(polish, accuracy)
+    else:
+        tolerance = check_tolerance(tolerance)
     failures = []
     for name in chain:
         t0 = time.perf_counter()
         try:
-            result = solve_qp(qp, name, accuracy=accuracy, scale=scale)
+            result = solve_qp(qp, name, accuracy=accuracy, scale=scale, check=False)
         except SolverNotAvailableError:
             raise  # a wrong or missing solver name is the caller's to fix
         except Exception as exc:  # a backend package that raises: a failure like any other
@@ -102,7 +150,8 @@ def solve(
             continue
         wall = time.perf_counter() - t0
         if not result.success or result.x is None or not np.all(np.isfinite(result.x)):
-            failures.append(f"{name}: {result.status}")
+            raw_st = f" ({result.raw_status})" if result.raw_status != result.status else ""
+            failures.append(f"{name}: {result.status}{raw_st}")
             continue
         setup = result.setup_time
         solve_time = result.solve_time if result.solve_time else wall - setup
@@ -113,26 +162,30 @@ def solve(
             except np.linalg.LinAlgError as exc:
                 failures.append(f"{name}: polish failed ({exc})")
                 continue
-            change = float(np.abs(x - result.x).max())
         else:
             x = result.x
             if result.y is None or result.w is None or (qp.m_in and result.z is None):
                 y, z, w = recover_multipliers(qp, x)
             else:
                 y, z, w = result.y, result.z, result.w
-            bounds = w > (x - qp.lb)
-            change = 0.0
-        polish_time = time.perf_counter() - t1
-        res = kkt_residuals(qp, x, y, z, w)
-        if res.max > tolerance:
+            bounds = None
+        point, res = certify(qp, x, y, z, w, tolerance)
+        if point is None:
             failures.append(
-                f"{name}: inaccurate answer (KKT residuals primal {res.primal:.1e}, dual "
-                f"{res.dual:.1e}, complementarity {res.complementarity:.1e} > {tolerance:.0e})"
+                f"{name}: inaccurate answer (relative KKT residuals primal {res.primal:.1e}, "
+                f"dual {res.dual:.1e}, complementarity {res.complementarity:.1e} > "
+                f"{tolerance:.0e})"
             )
             continue
+        x, y, z, w = point
+        if bounds is None:  # the bounds the point sits on, in the certificate's units
+            bounds = w / res.dual_scale > (x - qp.lb) / res.primal_scale
+        change = float(np.abs(x - result.x).max()) if polish else 0.0
+        polish_time = time.perf_counter() - t1
         return ContactSolution.from_kkt(
             assembled, x, y, z, w, bounds, res,
-            status=result.status, solver=name + ("+polish" if polish else ""),
+            status="solved", raw_status=result.raw_status,
+            solver=name + ("+polish" if polish else ""),
             setup_time=setup, solve_time=solve_time, polish_time=polish_time,
             polish_change=change, polished=polish,
         )

@@ -13,8 +13,10 @@ __all__ = [
     "InfeasibleLoadError",
     "LoadCaseError",
     "ParameterError",
+    "ProblemDataError",
     "SolverError",
     "SolverNotAvailableError",
+    "SolverSettingError",
 ]
 
 
@@ -61,6 +63,21 @@ class SolverError(FootqpError, RuntimeError):
         self.status = status
         msg = f"solver {solver!r} failed: {status}"
         super().__init__(msg + (f" ({detail})" if detail else ""))
+
+
+class SolverSettingError(FootqpError, ValueError):
+    """A solver setting (tolerance, accuracy, ...) is invalid; the message names it."""
+
+    def __init__(self, field: str, value: object, reason: str):
+        self.field = field
+        self.value = value
+        self.reason = reason
+        super().__init__(f"solver setting {field!r} = {_short(value)}: {reason}")
+
+
+class ProblemDataError(FootqpError, ValueError):
+    """A QP or LCP handed to a generic solver is malformed: wrong shape, non-finite,
+    a non-symmetric or non-convex Hessian.  The message names the data."""
 
 
 class SolverNotAvailableError(FootqpError, ValueError):

@@ -22,11 +22,15 @@ import numpy as np
 from .assembly import AssembledFoot
 from .errors import SolverError
 from .formulation import contact_qp
-from .problem import kkt_residuals
+from .problem import EXACT_TOLERANCE, KKTResiduals, check_tolerance
 from .solution import ContactSolution
 from .solvers.batch import SharedKKT
 
 __all__ = ["PreparedFoot"]
+
+_TINY = float(np.finfo(float).tiny)
+_EMPTY = np.zeros(0)
+_EMPTY.setflags(write=False)
 
 
 class PreparedFoot:
@@ -37,7 +41,8 @@ class PreparedFoot:
     foot
         The assembled foot; its QP's ``P, A, G`` are kept, ``q, b, h`` may vary.
     tolerance
-        Largest accepted KKT residual.
+        Largest accepted relative KKT residual (:class:`~footqp.problem.KKTResiduals`;
+        finite, ``> 0``, ``<= 1e-3``).
     max_iter
         Active-set steps before giving up (then :class:`SolverError`).
 
@@ -47,7 +52,8 @@ class PreparedFoot:
     object, not global state.
     """
 
-    def __init__(self, foot: AssembledFoot, *, tolerance: float = 1e-10, max_iter: int = 30):
+    def __init__(self, foot: AssembledFoot, *, tolerance: float = EXACT_TOLERANCE,
+                 max_iter: int = 30):
         self.foot = foot
         self.qp = contact_qp(foot)
         qp = self.qp
@@ -57,9 +63,16 @@ class PreparedFoot:
         self._ineq = np.zeros(self.mi, bool)
         self._code = 0
         self._weights = [1 << i for i in range(self.n + self.mi)]
-        self.tolerance = float(tolerance)
+        self.tolerance = check_tolerance(tolerance)
         self.max_iter = int(max_iter)
         self._P, self._A, self._G = qp.P, qp.A, qp.G
+        if self.me != 1 or self.mi > 1:  # the shape of footqp.formulation.contact_qp
+            raise ValueError("PreparedFoot needs a contact QP (one equality row, at most "
+                             "one inequality row)")
+        self._a = np.ascontiguousarray(qp.A[0])
+        self._amax = float(np.abs(self._a).max())
+        self._g = np.ascontiguousarray(qp.G[0]) if self.mi else _EMPTY
+        self._gmax = float(np.abs(self._g).max()) if self.mi else 0.0
         self._entries: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def _entry(self, code: int, bounds: np.ndarray, ineq: np.ndarray):
@@ -98,16 +111,37 @@ class PreparedFoot:
     def solve_arrays(self, q=None, b=None, h=None) -> tuple[np.ndarray, float]:
         """``(x, kkt_residual)`` for ``q, b, h`` (default: the foot's own).
 
-        ``x = [R_1..R_5, T_1..T_5]``; raises :class:`SolverError` if the
-        certificate fails.
+        ``x = [R_1..R_5, T_1..T_5]`` and the certificate's ``max``
+        (:class:`~footqp.problem.KKTResiduals`, relative); raises
+        :class:`SolverError` if the certificate fails or the problem has no
+        solution (e.g. ``b < 0``).
         """
+        x, _, _, _, _, res = self._solve(q, b, h)
+        return x, res.max
+
+    def _check(self, name: str, value, size: int) -> np.ndarray:
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (size,):
+            from .errors import ProblemDataError
+
+            arr = arr.reshape(-1)
+            if arr.shape != (size,):
+                raise ProblemDataError(f"PreparedFoot: {name} must have {size} entries, "
+                                       f"got shape {np.shape(value)}")
+        return arr
+
+    def _solve(self, q, b, h):
+        """``(x, y, z, w, (bounds, ineq), residuals)`` of one solve, certified."""
         qp = self.qp
-        q = qp.q if q is None else q
-        b = qp.b if b is None else b
-        h = qp.h if h is None else h
-        n, me, s = self.n, self.me, self.n + self.me + self.mi
+        n, me, mi = self.n, self.me, self.mi
+        q = qp.q if q is None else self._check("q", q, n)
+        b = qp.b if b is None else self._check("b", b, me)
+        h = qp.h if h is None else self._check("h", h, mi)
+        s = n + me + mi
         rhs_full = np.concatenate((-q, b, h))
-        tol = 1e-13
+        # sign tolerances in the units of each side (scale-invariant, as the certificate)
+        qn = float(np.abs(q).max())
+        tp = 1e-13 * max(abs(float(b[0])), abs(float(h[0])) if mi else 0.0)
         bounds, ineq, code = self._bounds, self._ineq, self._code
         for _ in range(self.max_iter):
             mapping, keep = self._entry(code, bounds, ineq)
@@ -116,13 +150,14 @@ class PreparedFoot:
             out = (rhs_full * keep) @ mapping
             x = out[:n]
             grad = out[s:] + q
-            z = out[n + me : s]
-            if self.mi:
+            td = 1e-13 * max(qn, float(np.abs(grad).max()))
+            if mi:
+                z = out[n + me : s]
                 slack = h - self._G @ x
-                ni = np.where(ineq, z > tol, slack < -tol)
+                ni = np.where(ineq, z > td, slack < -tp)
             else:
                 ni = ineq
-            nb = np.where(bounds, grad > tol, x < -tol)
+            nb = np.where(bounds, grad > td, x < -tp)
             if (nb == bounds).all() and (ni == ineq).all():
                 break
             bounds, ineq = nb, ni
@@ -130,47 +165,85 @@ class PreparedFoot:
         else:
             raise SolverError("active-set (fast)", f"no settled active set in {self.max_iter}")
         self._bounds, self._ineq, self._code = bounds, ineq, code
-        x = np.maximum(x, 0.0)  # weakly active variables a rounding error below 0
-        w = np.where(bounds, grad, 0.0)
-        # The KKT certificate of the unscaled problem: the terms of
-        # footqp.solvers.batch.kkt_residual_max, written out for one point (the
-        # batched function costs ~7 us more here, a third of the whole solve;
-        # tests/test_batch.py checks the two agree).  x >= 0 holds by the clip above.
-        parts = [np.abs(self._A @ x - b), np.abs(grad - w), -w, np.abs(np.minimum(w, x))]
-        if self.mi:
-            parts += [-slack, -z, np.abs(np.minimum(z, slack))]
-        res = float(np.concatenate(parts).max())
-        if not res <= self.tolerance:
-            raise SolverError("active-set (fast)", f"KKT residual {res:.1e} > {self.tolerance}")
-        return x, res
+        return self._certify(x, out[n : n + me], out[n + me : s], q, b, h, bounds, ineq)
 
-    def _solve_general(self, q, b, h, bounds, ineq) -> tuple[np.ndarray, float]:
+    def _certify(self, x_raw, y, z_raw, q, b, h, bounds, ineq):
+        """The certificate of :class:`~footqp.problem.KKTResiduals` on the returned point.
+
+        The terms of :func:`footqp.problem.kkt_residual_arrays`, written out with
+        scalars for this QP's shape (one equality row, at most one inequality row,
+        ``lb = 0``): the batched function costs more than the whole solve here.
+        tests/test_certificates.py checks the two agree.  ``x`` and ``z`` are
+        clipped at 0 only when their negative part is within the tolerance; the
+        gaps and slacks ``w`` are the gradient on the active bounds (clipped at 0,
+        the clipped part counted in the stationarity residual).
+        """
+        tol = self.tolerance
+        tiny = _TINY
+        x = np.maximum(x_raw, 0.0)
+        y0 = float(y[0])
+        g = self._P @ x + q  # P x + q, at the returned x
+        gfull = g + y0 * self._a
+        gz = 0.0
+        z0 = 0.0
+        if self.mi:
+            z0 = float(z_raw[0])
+            gz = max(z0, 0.0)
+            gfull += gz * self._g
+        w = np.where(bounds, np.maximum(gfull, 0.0), 0.0)
+        ax = float(self._a @ x)
+        b0 = float(b[0])
+        sp = max(abs(b0), float(x.max()), abs(ax), tiny)
+        sd = max(float(np.abs(g).max()), float(np.abs(q).max()), abs(y0) * self._amax,
+                 gz * self._gmax, float(w.max()), tiny)
+        primal = abs(ax - b0) / sp
+        dual = float(np.abs(gfull - w).max()) / sd
+        comp = float(np.minimum(w * (1.0 / sd), x * (1.0 / sp)).max())
+        clip = max(-float(x_raw.min()) / sp, 0.0)
+        if self.mi:
+            h0 = float(h[0])
+            gx = float(self._g @ x)
+            sp = max(sp, abs(h0), abs(gx))
+            primal = max(abs(ax - b0), gx - h0, 0.0) / sp
+            comp = max(float(np.minimum(w * (1.0 / sd), x * (1.0 / sp)).max()),
+                       abs(min(gz * self._gmax / sd, (h0 - gx) / sp)))
+            clip = max(-float(x_raw.min()) / sp, -z0 * self._gmax / sd, 0.0)
+        res = KKTResiduals(primal, dual, comp, sp, sd)
+        if not max(res.max, clip) <= tol:
+            raise SolverError(
+                "active-set (fast)", "inaccurate answer",
+                f"relative KKT residuals primal {primal:.1e}, dual {dual:.1e}, "
+                f"complementarity {comp:.1e}, negative part {clip:.1e} > {tol:.0e}",
+            )
+        z = np.array([gz]) if self.mi else _EMPTY
+        return x, y, z, w, (bounds, ineq), res
+
+    def _solve_general(self, q, b, h, bounds, ineq):
         from .problem import QuadraticProgram
         from .solvers.active_set import solve_active_set
 
         qp = self.qp
         sub = QuadraticProgram(P=qp.P, q=q, A=qp.A, b=b, G=qp.G, h=h, lb=qp.lb)
-        x, y, z, w, _, _, _ = solve_active_set(sub, (bounds, ineq))
-        res = kkt_residuals(sub, x, y, z, w).max
-        if not res <= self.tolerance:
-            raise SolverError("active-set (fast)", f"KKT residual {res:.1e} > {self.tolerance}")
-        return x, res
+        try:
+            x, y, z, _, (bounds, ineq), _, _ = solve_active_set(sub, (bounds, ineq))
+        except np.linalg.LinAlgError as exc:
+            raise SolverError("active-set (fast)", "failed", str(exc)) from None
+        out = self._certify(x, y, z, q, b, h, bounds, ineq)
+        # the next solve starts from this set (its KKT matrix may be singular: the
+        # general method is then taken again)
+        self._bounds, self._ineq = bounds, ineq
+        self._code = int(np.dot(np.concatenate((bounds, ineq)), self._weights))
+        return out
 
     def solve(self) -> ContactSolution:
-        """The full certified :class:`~footqp.ContactSolution` of the foot's own case."""
-        x, _ = self.solve_arrays()
-        qp = self.qp
-        n, me, s = self.n, self.me, self.n + self.me + self.mi
-        rhs = np.concatenate((-qp.q, qp.b, qp.h))
-        rhs[:n][self._bounds] = 0.0
-        if self.mi:
-            rhs[n + me :][~self._ineq] = 0.0
-        out = rhs @ self._kkt.inverse(self._code, self._bounds, self._ineq)
-        y, z = out[n : n + me], out[n + me : s]
-        w = np.where(self._bounds, out[s:] + qp.q, 0.0)
-        res = kkt_residuals(qp, x, y, z, w)
+        """The full certified :class:`~footqp.ContactSolution` of the foot's own case.
+
+        Built from exactly the point the certificate was computed on (its active
+        set's multipliers: gaps, slacks, floor height or rotation, heel gap).
+        """
+        x, y, z, w, (bounds, _), res = self._solve(None, None, None)
         return ContactSolution.from_kkt(
-            self.foot, x, y, z, w, self._bounds, res, status="solved",
+            self.foot, x, y, z, w, bounds, res, status="solved", raw_status="solved",
             solver="active-set (fast)", setup_time=0.0, solve_time=0.0, polish_time=0.0,
             polish_change=0.0, polished=True,
         )

@@ -53,6 +53,7 @@ __all__ = [
     "bilateral_system",
     "check_determinate",
     "contact_qp",
+    "determinate",
     "moment_equality",
     "solve_bilateral",
 ]
@@ -122,12 +123,72 @@ def bilateral_system(foot: AssembledFoot) -> tuple[np.ndarray, np.ndarray]:
     return N, s
 
 
+#: The one determinacy rule (:func:`check_determinate`, :func:`determinate`, and so
+#: :func:`footqp.solve`, :class:`footqp.PreparedFoot`, :func:`footqp.solve_many` and
+#: the sweeps): the forces are determined when the smallest eigenvalue of the
+#: Hessian reduced to the equality's null space exceeds this times the Hessian's
+#: scale (its largest diagonal entry).  Relative, so scaling the energy does not
+#: change the verdict.  With rigid metatarsals the head block of the Hessian is
+#: proportional to alpha: the rule then calls alpha below ~8e-11 deg / W L
+#: undetermined, in every path.
+DETERMINACY_THRESHOLD = 1e-12
+
+_INDETERMINATE = (
+    "the compliance is singular on the admissible forces (some rays are rigid with "
+    "rigid joints, or alpha is too small for the rigid metatarsals: smallest reduced "
+    "eigenvalue <= 1e-12 x the largest compliance): the load distribution is undetermined"
+)
+
+
+def null_basis(a: np.ndarray) -> np.ndarray:
+    """Orthonormal ``Z`` ``(n, n - 1)`` with ``a' Z = 0`` (one Householder reflection)."""
+    a = np.asarray(a, dtype=float)
+    n = a.shape[0]
+    k = int(np.argmax(np.abs(a)))
+    v = a.copy()
+    v[k] += np.copysign(np.linalg.norm(a), a[k])
+    H = np.eye(n) - (2.0 / (v @ v)) * np.outer(v, v)
+    return np.delete(H, k, axis=1)
+
+
+def determinate(P: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Whether each Hessian determines the forces: ``(N,)`` booleans (or one bool).
+
+    ``P`` ``(n, n)`` or ``(N, n, n)``; ``a`` the equality row (shared).  True when
+    ``Z'PZ - t I`` is positive definite, ``t = DETERMINACY_THRESHOLD * max_i P_ii``
+    (one Cholesky per Hessian: the smallest eigenvalue of the reduced Hessian is
+    above ``t``).
+    """
+    P = np.asarray(P, dtype=float)
+    single = P.ndim == 2
+    Ps = P[None] if single else P
+    Z = null_basis(a)
+    R = np.swapaxes(Z, -1, -2) @ Ps @ Z
+    scale = np.einsum("kii->ki", Ps).max(axis=1)
+    shift = DETERMINACY_THRESHOLD * np.where(scale > 0, scale, 0.0)
+    R = R - shift[:, None, None] * np.eye(R.shape[-1])
+    try:
+        np.linalg.cholesky(R)
+        ok = np.ones(len(Ps), bool)
+    except np.linalg.LinAlgError:  # some are not: find which
+        ok = np.zeros(len(Ps), bool)
+        for i in range(len(Ps)):
+            try:
+                np.linalg.cholesky(R[i])
+                ok[i] = True
+            except np.linalg.LinAlgError:
+                pass
+    ok &= scale > 0
+    return bool(ok[0]) if single else ok
+
+
 def check_determinate(foot: AssembledFoot) -> None:
     """Raise :class:`IndeterminateError` if the contact forces are not determined.
 
     Rigid metatarsals with rigid joints (all ``alpha = 0``) leave ``G = 0``: any
     ``R`` on the floor's plane balances the load (p. 998).  More generally the
-    energy must be strictly convex on the equality's null space.
+    energy must be strictly convex on the equality's null space, by the rule of
+    :func:`determinate` (the one every path applies).
     """
     c = foot.compliance
     if not any(np.any(getattr(c, m)) for m in "ABCD"):
@@ -136,20 +197,16 @@ def check_determinate(foot: AssembledFoot) -> None:
             "among the heads is undetermined (any R on the floor plane balances the "
             "load); make the metatarsals flexible or give alpha > 0"
         )
-    qp = contact_qp(foot, check=False)
-    Z = _null_space(qp.A)
-    ev = np.linalg.eigvalsh(Z.T @ qp.P @ Z)
-    if ev[0] <= 1e-13 * max(ev[-1], 1e-300):
-        raise IndeterminateError(
-            "the compliance is singular on the admissible forces (some rays are rigid "
-            "with rigid joints): the load distribution is undetermined"
-        )
+    if not determinate(foot.hessian, equality_row(foot)):
+        raise IndeterminateError(_INDETERMINATE)
 
 
-def _null_space(A: np.ndarray) -> np.ndarray:
-    _, sv, vt = np.linalg.svd(A)
-    rank = int(np.sum(sv > 1e-12 * max(sv.max(initial=0.0), 1.0)))
-    return vt[rank:].T
+def equality_row(foot: AssembledFoot) -> np.ndarray:
+    """The equality row of :func:`contact_qp`: ``[d - x_R, 0]`` (moment given) or
+    ``[1 1 1 1 1 0 0 0 0 0]``."""
+    if foot.case.prescribes_moment:
+        return np.concatenate([foot.arm - foot.heel_arm, np.zeros(N_RAYS)])
+    return np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
 
 
 def contact_qp(foot: AssembledFoot, *, check: bool = True) -> QuadraticProgram:

@@ -22,13 +22,27 @@ from functools import cached_property
 
 import numpy as np
 
-__all__ = ["KKTResiduals", "LinearComplementarityProblem", "QuadraticProgram", "kkt_residuals"]
+__all__ = [
+    "EXACT_TOLERANCE",
+    "MAX_TOLERANCE",
+    "KKTResiduals",
+    "LinearComplementarityProblem",
+    "QuadraticProgram",
+    "check_tolerance",
+    "kkt_residual_arrays",
+    "kkt_residuals",
+]
 
 
-def _ro(a, shape=None) -> np.ndarray:
-    arr = np.array(a, dtype=float)
+def _ro(a, shape=None, what: str = "data") -> np.ndarray:
+    from .errors import ProblemDataError
+
+    try:
+        arr = np.array(a, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ProblemDataError(f"QP data {what} is not an array of numbers ({exc})") from None
     if shape is not None and arr.shape != shape:
-        raise ValueError(f"expected shape {shape}, got {arr.shape}")
+        raise ProblemDataError(f"QP data {what}: expected shape {shape}, got {arr.shape}")
     arr.setflags(write=False)
     return arr
 
@@ -59,19 +73,62 @@ class QuadraticProgram:
     name: str = ""
 
     def __post_init__(self):
-        n = np.shape(self.q)[0]
-        object.__setattr__(self, "P", _ro(self.P, (n, n)))
-        object.__setattr__(self, "q", _ro(self.q, (n,)))
-        A = _ro(np.reshape(self.A, (-1, n)))
+        from .errors import ProblemDataError
+
+        q = _ro(self.q, what="q")
+        if q.ndim != 1:
+            raise ProblemDataError(f"QP data q must be a vector, got shape {q.shape}")
+        n = q.shape[0]
+        object.__setattr__(self, "P", _ro(self.P, (n, n), "P"))
+        object.__setattr__(self, "q", _ro(q, (n,), "q"))
+        A = _ro(self.A, what="A")
+        A = _ro(A.reshape(-1, n) if A.size or n else A.reshape(0, 0), what="A")
         object.__setattr__(self, "A", A)
-        object.__setattr__(self, "b", _ro(self.b, (A.shape[0],)))
-        G = _ro(np.reshape(self.G, (-1, n)))
+        object.__setattr__(self, "b", _ro(self.b, (A.shape[0],), "b"))
+        G = _ro(self.G, what="G")
+        G = _ro(G.reshape(-1, n) if G.size or n else G.reshape(0, 0), what="G")
         object.__setattr__(self, "G", G)
-        object.__setattr__(self, "h", _ro(self.h, (G.shape[0],)))
-        object.__setattr__(self, "lb", _ro(self.lb, (n,)))
+        object.__setattr__(self, "h", _ro(self.h, (G.shape[0],), "h"))
+        object.__setattr__(self, "lb", _ro(self.lb, (n,), "lb"))
         for name in ("P", "q", "A", "b", "G", "h", "lb"):
             if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"QP data {name} is not finite")
+                raise ProblemDataError(f"{self._label}QP data {name} is not finite")
+
+    @property
+    def _label(self) -> str:
+        return f"problem {self.name!r}: " if self.name else ""
+
+    def check_convex(self) -> None:
+        """Raise :class:`~footqp.errors.ProblemDataError` unless ``P`` is symmetric and
+        positive semidefinite (to ``1e-12`` relative to ``max |P|``).
+
+        A generic backend handed a non-symmetric ``P`` solves ``(P + P')/2``, its
+        upper or its lower triangle, whichever it reads; a non-convex QP has
+        KKT points that are not minima.  Either way its answer would not be the
+        answer to this problem.  Checked once per problem (memoized).
+        """
+        from .errors import ProblemDataError
+
+        if self.memo.get("convex"):
+            return
+        P = self.P
+        scale = float(np.abs(P).max(initial=0.0))
+        asym = float(np.abs(P - P.T).max(initial=0.0))
+        if asym > 1e-12 * scale:
+            raise ProblemDataError(
+                f"{self._label}P is not symmetric (max |P - P'| = {asym:.3e}, "
+                f"max |P| = {scale:.3e})"
+            )
+        if scale > 0:
+            try:
+                np.linalg.cholesky(P + (1e-12 * scale) * np.eye(self.n))
+            except np.linalg.LinAlgError:
+                ev = float(np.linalg.eigvalsh(P)[0])
+                raise ProblemDataError(
+                    f"{self._label}P is not positive semidefinite (min eigenvalue {ev:.3e}, "
+                    f"max |P| = {scale:.3e}): the QP is not convex"
+                ) from None
+        self.memo["convex"] = True
 
     @property
     def n(self) -> int:
@@ -109,10 +166,9 @@ class QuadraticProgram:
         return out
 
     @cached_property
-    def data_scale(self) -> float:
-        """``max(1, |q|, |b|, |h|, |lb|)``: the scale of sign tolerances."""
-        return max(1.0, *(float(np.abs(a).max(initial=0.0)) for a in (self.q, self.b, self.h,
-                                                                     self.lb)))
+    def primal_data_scale(self) -> float:
+        """``max(|b|, |h|, |lb|)``: the data's part of the primal scale."""
+        return max(float(np.abs(a).max(initial=0.0)) for a in (self.b, self.h, self.lb))
 
     @property
     def m_eq(self) -> int:
@@ -178,9 +234,17 @@ class LinearComplementarityProblem:
     m_eq: int = 0
 
     def __post_init__(self):
-        k = np.shape(self.q)[0]
-        object.__setattr__(self, "M", _ro(self.M, (k, k)))
-        object.__setattr__(self, "q", _ro(self.q, (k,)))
+        from .errors import ProblemDataError
+
+        q = _ro(self.q, what="LCP q")
+        if q.ndim != 1:
+            raise ProblemDataError(f"LCP data q must be a vector, got shape {q.shape}")
+        k = q.shape[0]
+        object.__setattr__(self, "M", _ro(self.M, (k, k), "LCP M"))
+        object.__setattr__(self, "q", _ro(q, (k,), "LCP q"))
+        for name in ("M", "q"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ProblemDataError(f"LCP data {name} is not finite")
 
     def to_qp_solution(self, qp: QuadraticProgram, z: np.ndarray):
         """``(x, y, z_in, w)`` of ``qp`` from an LCP solution ``z``."""
@@ -195,52 +259,158 @@ class LinearComplementarityProblem:
         return x, y, z_in, w
 
 
+#: Largest accepted certificate of an exact (polished, active-set, Lemke) answer.
+EXACT_TOLERANCE = 1e-10
+#: The loosest tolerance any path accepts: a certificate looser than this proves
+#: too little about the answer to be called one.
+MAX_TOLERANCE = 1e-3
+#: Floor of the scales (a problem whose every scale is zero has only zero residuals).
+_TINY = float(np.finfo(float).tiny)
+
+
+def check_tolerance(tolerance, name: str = "tolerance") -> float:
+    """``tolerance`` as a float, or :class:`~footqp.errors.SolverSettingError`.
+
+    A certificate tolerance must be finite, ``> 0`` and ``<= MAX_TOLERANCE``
+    (``1e-3``): a NaN would disable every comparison, an infinite or large one
+    would accept any point.
+    """
+    from .errors import SolverSettingError
+
+    if isinstance(tolerance, bool | np.bool_) or not isinstance(
+        tolerance, int | float | np.integer | np.floating
+    ):
+        raise SolverSettingError(name, tolerance, "must be a number")
+    tol = float(tolerance)
+    if not (np.isfinite(tol) and 0.0 < tol <= MAX_TOLERANCE):
+        raise SolverSettingError(
+            name, tolerance, f"must be finite, > 0 and <= {MAX_TOLERANCE:g} (a relative KKT "
+            "residual; a looser one would certify wrong answers)"
+        )
+    return tol
+
+
 @dataclass(frozen=True)
 class KKTResiduals:
-    """Infinity-norm KKT residuals of a point, in the units of the problem's data.
+    """The KKT certificate of a point: scale-invariant (relative) residuals.
+
+    For ``(x, y, z, w)`` of ``min 1/2 x'Px + q'x, Ax = b, Gx <= h, x >= lb`` the two
+    scales are (infinity norms, ``|G_j|`` the norm of row ``j`` of ``G``)::
+
+        primal_scale = max(|b|, |h|, |lb|, |x|, |Ax|, |Gx|)
+        dual_scale   = max(|Px + q|, |q|, |A'y|, |G'z|, |w|)
+
+    and the residuals, each divided by the scale of its units, are
 
     primal
-        ``max(|Ax - b|, (Gx - h)+, (lb - x)+)``.
+        ``max(|Ax - b|, (Gx - h)+, (lb - x)+) / primal_scale``.
     dual
-        ``max(|Px + q + A'y + G'z - w|, (-z)+, (-w)+)``.
+        ``max(|Px + q + A'y + G'z - w|, (-w)+, |G_j| (-z_j)+) / dual_scale``.
     complementarity
-        ``max(|min(z_i, (h - Gx)_i)|, |min(w_i, (x - lb)_i)|)``: the natural
-        residual, zero exactly when each pair has one member zero and neither is
-        negative.  (The product ``|w_i (x - lb)_i|`` would let a point with a
-        small multiplier sit far from its bound.)
+        ``max |min(w_i / dual_scale, (x - lb)_i / primal_scale)|`` and
+        ``max |min(|G_j| z_j / dual_scale, (h - Gx)_j / primal_scale)|``: the natural
+        residual with each member in its own units, zero exactly when each pair has
+        one member zero and neither is negative.  (The product ``w_i (x - lb)_i``
+        would let a point with a small multiplier sit far from its bound; a min of
+        the raw values would compare forces with displacements.)
+
+    What is certified: ``max <= tol`` means the point is an exact KKT point of a
+    QP whose right-hand sides ``b, h, lb`` differ from the given ones by at most
+    ``tol * primal_scale`` and whose gradient ``q`` differs by at most
+    ``2 tol * dual_scale`` (a pair violating complementarity by ``r`` is moved onto
+    its bound or its zero multiplier by such a change).  Multiplying ``P`` and ``q``
+    by any ``s > 0`` multiplies the multipliers and ``dual_scale`` by ``s`` and
+    leaves every residual unchanged, so the verdict does not depend on the
+    units of the energy (or on how small the Hessian is).
+
+    ``primal_scale`` and ``dual_scale`` are reported; :meth:`absolute` gives the
+    residuals in the problem's units.
     """
 
     primal: float
     dual: float
     complementarity: float
+    primal_scale: float = 1.0
+    dual_scale: float = 1.0
 
     @property
     def max(self) -> float:
-        return max(self.primal, self.dual, self.complementarity)
+        """The certificate: the largest relative residual (NaN counts as failed)."""
+        m = max(self.primal, self.dual, self.complementarity)
+        return m if m == m else float("inf")
+
+    def absolute(self) -> dict[str, float]:
+        """Primal residual in the units of ``b``, dual and complementarity (dual side) in
+        those of the gradient."""
+        return {"primal": self.primal * self.primal_scale, "dual": self.dual * self.dual_scale,
+                "complementarity": self.complementarity * self.dual_scale}
 
     def as_dict(self) -> dict[str, float]:
         return {"primal": self.primal, "dual": self.dual,
-                "complementarity": self.complementarity}
+                "complementarity": self.complementarity, "max": self.max,
+                "primal_scale": self.primal_scale, "dual_scale": self.dual_scale,
+                "relative": True}
+
+
+def kkt_residual_arrays(A, G, b, h, lb, q, x, y, z, w, g):
+    """The certificate of :class:`KKTResiduals`, batched: one row per QP.
+
+    ``x, w, g`` are ``(N, n)`` with ``g = P x + q`` (the objective's gradient at
+    ``x``); ``y`` ``(N, me)``, ``z`` ``(N, mi)``; ``b, h, lb, q`` ``(N, .)`` or
+    broadcastable; ``A, G`` shared ``(m, n)`` or stacked ``(N, m, n)``.  Returns
+    ``(primal, dual, complementarity, primal_scale, dual_scale)``, each ``(N,)``.
+    This is the one definition every path uses (:func:`kkt_residuals`,
+    :func:`footqp.solvers.batch.kkt_residual_max`; :class:`footqp.PreparedFoot`
+    writes the same terms out for one point, tested to agree).
+    """
+    x = np.asarray(x, float)
+    N = x.shape[0]
+
+    def mv(M, v):  # rows of M @ v
+        return v @ M.T if M.ndim == 2 else np.einsum("kij,kj->ki", M, v)
+
+    def mtv(M, v):  # rows of M' @ v
+        return v @ M if M.ndim == 2 else np.einsum("kij,ki->kj", M, v)
+
+    def inf(a):  # row-wise infinity norm, (N,)
+        a = np.abs(np.asarray(a, float))
+        return np.broadcast_to(a.max(axis=-1, initial=0.0), (N,))
+
+    Ax, Gx = mv(A, x), mv(G, x)
+    cA, cG = mtv(A, y), mtv(G, z)
+    gnorm = np.abs(G).max(axis=-1, initial=0.0)  # |G_j|, (mi,) or (N, mi)
+    sp = np.maximum.reduce([inf(b), inf(h), inf(lb), inf(x), inf(Ax), inf(Gx),
+                            np.full(N, _TINY)])
+    sd = np.maximum.reduce([inf(g), inf(q), inf(cA), inf(cG), inf(w), np.full(N, _TINY)])
+    slack = h - Gx
+    gap = x - lb
+    spc, sdc = sp[:, None], sd[:, None]
+    zn = z * gnorm
+    primal = np.maximum.reduce([
+        inf(Ax - b), np.maximum(-slack, 0.0).max(axis=1, initial=0.0),
+        np.maximum(-gap, 0.0).max(axis=1, initial=0.0)]) / sp
+    dual = np.maximum.reduce([
+        inf(g + cA + cG - w), np.maximum(-w, 0.0).max(axis=1, initial=0.0),
+        np.maximum(-zn, 0.0).max(axis=1, initial=0.0)]) / sd
+    comp = np.maximum(
+        np.abs(np.minimum(w / sdc, gap / spc)).max(axis=1, initial=0.0),
+        np.abs(np.minimum(zn / sdc, slack / spc)).max(axis=1, initial=0.0),
+    )
+    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(w).all(axis=1)
+            & np.isfinite(y).all(axis=1) & np.isfinite(z).all(axis=1))
+    if bad.any():  # a non-finite point certifies nothing
+        primal = np.where(bad, np.inf, primal)
+    return primal, dual, comp, sp, sd
 
 
 def kkt_residuals(
     qp: QuadraticProgram, x: np.ndarray, y: np.ndarray, z: np.ndarray, w: np.ndarray
 ) -> KKTResiduals:
-    """KKT residuals of ``(x, y, z, w)`` for ``qp`` (see :class:`KKTResiduals`)."""
-    zero = np.zeros(1)
-    r_eq = np.abs(qp.A @ x - qp.b) if qp.m_eq else zero
-    slack_in = qp.h - qp.G @ x
-    r_in = np.maximum(-slack_in, 0.0) if qp.m_in else zero
-    gap = x - qp.lb
-    primal = max(r_eq.max(), r_in.max(), np.maximum(-gap, 0.0).max())
-    stat = qp.P @ x + qp.q + qp.A.T @ y + qp.G.T @ z - w
-    dual = max(
-        np.abs(stat).max(),
-        np.maximum(-z, 0.0).max() if qp.m_in else 0.0,
-        np.maximum(-w, 0.0).max(),
+    """The certificate of ``(x, y, z, w)`` for ``qp`` (see :class:`KKTResiduals`)."""
+    x = np.asarray(x, float).reshape(1, qp.n)
+    p, d, c, sp, sd = kkt_residual_arrays(
+        qp.A, qp.G, qp.b, qp.h, qp.lb, qp.q, x,
+        np.asarray(y, float).reshape(1, qp.m_eq), np.asarray(z, float).reshape(1, qp.m_in),
+        np.asarray(w, float).reshape(1, qp.n), x @ qp.P.T + qp.q,
     )
-    comp = max(
-        np.abs(np.minimum(z, slack_in)).max() if qp.m_in else 0.0,
-        np.abs(np.minimum(w, gap)).max(),
-    )
-    return KKTResiduals(float(primal), float(dual), float(comp))
+    return KKTResiduals(float(p[0]), float(d[0]), float(c[0]), float(sp[0]), float(sd[0]))

@@ -88,9 +88,13 @@ class ContactSolution:
     heel_unloaded
         ``True`` when ``M`` is prescribed and the heel carries nothing.
     residuals
-        KKT residuals of the unscaled problem (:class:`~footqp.problem.KKTResiduals`).
-    status, solver
-        Backend status and registry name (``+polish`` when polished).
+        The certificate (:class:`~footqp.problem.KKTResiduals`: relative KKT residuals
+        of the unscaled problem), computed on exactly the ``R, T, gap, slack`` and
+        floor multipliers held here (:meth:`kkt_residuals` recomputes it).
+    status, raw_status, solver
+        ``"solved"`` (a returned solution is always certified; the vocabulary is
+        :data:`footqp.solvers.STATUSES`), the backend's own status text, and the
+        registry name (``+polish`` when polished).
     setup_time, solve_time, polish_time
         Seconds.
     polish_change
@@ -120,6 +124,7 @@ class ContactSolution:
     polish_change: float
     polished: bool
     foot: AssembledFoot = field(repr=False)
+    raw_status: str = ""
 
     @classmethod
     def from_kkt(
@@ -185,6 +190,24 @@ class ContactSolution:
         return np.concatenate([self.R, self.T])
 
     # ------------------------------------------------------------------- checks
+    def multipliers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(y, z, w)`` of :func:`footqp.formulation.contact_qp`, rebuilt from the held
+        floor multipliers, gaps and slacks."""
+        if self.foot.case.prescribes_moment:
+            y = np.array([-self.floor_rotation])
+            z = np.array([self.heel_gap])
+        else:
+            y = np.array([-self.floor_height])
+            z = np.zeros(0)
+        return y, z, np.concatenate([self.gap, self.slack])
+
+    def kkt_residuals(self):
+        """The certificate recomputed from the data held here (equals :attr:`residuals`)."""
+        from .problem import kkt_residuals
+
+        y, z, w = self.multipliers()
+        return kkt_residuals(self.foot.contact_problem, self.x, y, z, w)
+
     def equilibrium_residual(self) -> float:
         """``max(|sum R + R_0 - 1|, |sum d_j R_j + x_R R_0 - M|)`` (eqs. 1-2)."""
         f = self.foot
@@ -216,6 +239,7 @@ class ContactSolution:
                 "heel_gap": self.heel_gap,
             },
             "status": self.status,
+            "raw_status": self.raw_status,
             "solver": self.solver,
             "residuals": self.residuals.as_dict(),
             "times": {
@@ -226,6 +250,17 @@ class ContactSolution:
         }
         if bilateral:
             out["bilateral"] = self.bilateral().as_dict()
+        # Physical-unit companions of the lengths (the keys above are in units of L).
+        sc = self.foot.scales
+        out["gap_cm"] = self.gap_cm.tolist()
+        out["slack_cm"] = self.slack_cm.tolist()
+        out["floor"]["height_cm"] = (None if self.floor_height is None
+                                     else float(sc.length_cm(self.floor_height)))
+        out["floor"]["heel_gap_cm"] = (None if self.heel_gap is None
+                                       else float(sc.length_cm(self.heel_gap)))
+        out["case"] = case_dict(self.foot.case)
+        out["scales"] = {"W_N": float(sc.total_load_N), "L_cm": float(sc.foot_length_cm)}
+        out["units"] = dict(UNITS)
         return out
 
     def summary(self) -> str:
@@ -250,14 +285,3 @@ class ContactSolution:
         if self.heel_unloaded:
             lines.append("  heel unloaded (R0 = 0)")
         return "\n".join(lines)
-        # Physical-unit companions of the lengths (the keys above are in units of L).
-        sc = self.foot.scales
-        out["gap_cm"] = self.gap_cm.tolist()
-        out["slack_cm"] = self.slack_cm.tolist()
-        out["floor"]["height_cm"] = (None if self.floor_height is None
-                                     else float(sc.length_cm(self.floor_height)))
-        out["floor"]["heel_gap_cm"] = (None if self.heel_gap is None
-                                       else float(sc.length_cm(self.heel_gap)))
-        out["case"] = case_dict(self.foot.case)
-        out["scales"] = {"W_N": float(sc.total_load_N), "L_cm": float(sc.foot_length_cm)}
-        out["units"] = dict(UNITS)

@@ -28,10 +28,11 @@ from dataclasses import dataclass
 
 from ..errors import SolverNotAvailableError
 from ..problem import QuadraticProgram
-from ._base import ACCURACIES, SolverResult, tolerance_of
+from ._base import ACCURACIES, STATUSES, SolverResult, tolerance_of
 
 __all__ = [
     "ACCURACIES",
+    "STATUSES",
     "SolverInfo",
     "SolverResult",
     "available_solvers",
@@ -158,6 +159,7 @@ def solve_qp(
     accuracy: str | float = "default",
     scale: bool = True,
     warm_start=None,
+    check: bool = True,
     **options,
 ) -> SolverResult:
     """Solve ``qp`` with the backend ``solver`` (see the module docstring for names).
@@ -173,16 +175,33 @@ def solve_qp(
     warm_start
         Backend-specific warm start (the active-set method takes a boolean mask
         of active bounds); others ignore it.
+    check
+        Check the backend's answer: one it calls solved whose relative KKT residual
+        (:class:`~footqp.problem.KKTResiduals`, with multipliers recovered where the
+        backend gives none) exceeds ``1e-3`` is reported ``"inaccurate"`` with
+        ``success=False`` (e.g. a backend's wrong answer on a badly scaled problem).
+        The residuals are in ``info["kkt_residuals"]``.  :func:`footqp.solve`
+        certifies more strictly itself and passes ``check=False``.
     options
         Passed to the backend.
 
     Returns
     -------
     SolverResult
-        In the original (unscaled) variables.  Not certified: see
-        :func:`footqp.solve` for the certified, polished answer.
+        In the original (unscaled) variables; ``status`` in the one vocabulary
+        :data:`STATUSES`, the backend's own words in ``raw_status``.  Not
+        certified: see :func:`footqp.solve` for the certified, polished answer.
+
+    Raises
+    ------
+    ProblemDataError
+        ``P`` is not symmetric or not positive semidefinite
+        (:meth:`~footqp.problem.QuadraticProgram.check_convex`).
+    SolverSettingError
+        An accuracy that is not a named one or a number in ``(0, 1e-3]``.
     """
     info = get_solver_info(solver)
+    qp.check_convex()
     module = importlib.import_module(f"{__name__}.{info.module}")
     sub = solver.split(":", 1)[1] if ":" in solver else None
     tol = tolerance_of(accuracy)
@@ -191,5 +210,34 @@ def solve_qp(
 
         scaled, scaling = scale_qp(qp)
         result = module.solve(scaled, tolerance=tol, subsolver=sub, warm_start=None, **options)
-        return scaling.unscale(result)
-    return module.solve(qp, tolerance=tol, subsolver=sub, warm_start=warm_start, **options)
+        result = scaling.unscale(result)
+    else:
+        result = module.solve(qp, tolerance=tol, subsolver=sub, warm_start=warm_start,
+                              **options)
+    return _checked(qp, result) if check else result
+
+
+def _checked(qp: QuadraticProgram, result: SolverResult) -> SolverResult:
+    """``result``, downgraded to ``"inaccurate"`` if its answer fails a loose certificate."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from ..problem import MAX_TOLERANCE, kkt_residuals
+
+    if not result.success or result.x is None:
+        return result
+    x = np.asarray(result.x, float)
+    if result.y is None or result.w is None or (qp.m_in and result.z is None):
+        from .polish import recover_multipliers
+
+        y, z, w = recover_multipliers(qp, x)
+    else:
+        y, z, w = result.y, result.z, result.w
+    res = kkt_residuals(qp, x, y, z, w)
+    info = {**result.info, "kkt_residuals": res}
+    if res.max <= MAX_TOLERANCE:
+        return replace(result, info=info)
+    return replace(result, success=False, status="inaccurate", info=info,
+                   raw_status=f"{result.raw_status} (relative KKT residual {res.max:.1e} "
+                   f"> {MAX_TOLERANCE:g}: not a solution)")

@@ -6,23 +6,53 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ACCURACIES", "SolverResult", "tolerance_of"]
+__all__ = ["ACCURACIES", "STATUSES", "SolverResult", "normalize_status", "tolerance_of"]
 
 #: Named accuracy settings: the absolute/relative tolerance passed to a backend
 #: (``None``: the backend's own default).
 ACCURACIES: dict[str, float | None] = {"low": 1e-3, "default": None, "high": 1e-9}
 
 
+#: One vocabulary for every backend's outcome (``SolverResult.status``); the
+#: backend's own words are kept in ``raw_status``.
+STATUSES = ("solved", "inaccurate", "infeasible", "unbounded", "max_iter", "failed")
+
+
 def tolerance_of(accuracy: str | float) -> float | None:
-    """The tolerance of a named setting, or a float given directly."""
+    """The tolerance of a named setting, or a float given directly.
+
+    A float must be finite, ``> 0`` and ``<= 1e-3`` (the loosest certificate
+    footqp accepts, :data:`footqp.problem.MAX_TOLERANCE`); otherwise
+    :class:`~footqp.errors.SolverSettingError`.
+    """
+    from ..errors import SolverSettingError
+    from ..problem import check_tolerance
+
     if isinstance(accuracy, str):
         if accuracy not in ACCURACIES:
-            raise ValueError(f"accuracy must be one of {list(ACCURACIES)} or a float")
+            raise SolverSettingError(
+                "accuracy", accuracy, f"must be one of {list(ACCURACIES)} or a number in "
+                "(0, 1e-3]"
+            )
         return ACCURACIES[accuracy]
-    tol = float(accuracy)
-    if not (tol > 0 and np.isfinite(tol)):
-        raise ValueError(f"tolerance must be a positive number, got {accuracy!r}")
-    return tol
+    return check_tolerance(accuracy, "accuracy")
+
+
+def normalize_status(raw: str, success: bool) -> str:
+    """Map a backend's own status text onto :data:`STATUSES`."""
+    if success:
+        return "solved"
+    text = raw.lower().replace("_", " ").replace("-", " ")
+    if any(w in text for w in ("dual infeasible", "dualinfeasible", "unbounded")):
+        return "unbounded"
+    if any(w in text for w in ("infeasible", "no solution")):
+        return "infeasible"
+    if any(w in text for w in ("almost", "inaccurate", "reduced accuracy")):
+        return "inaccurate"
+    if any(w in text for w in ("max iter", "maxiter", "maximum iter", "iteration limit",
+                               "time limit", "maxtime", "max time")):
+        return "max_iter"
+    return "failed"
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,7 +70,9 @@ class SolverResult:
     success
         The backend reports a solution (its own status says solved).
     status
-        The backend's status, as text.
+        One of :data:`STATUSES` (``"solved"`` exactly when ``success``).
+    raw_status
+        The backend's own status text (``"Solved"``, ``"optimal"``, ``"found"``...).
     solver
         Registry name, e.g. ``"qpsolvers:daqp"``.
     setup_time, solve_time
@@ -62,3 +94,13 @@ class SolverResult:
     solve_time: float = 0.0
     iterations: int | None = None
     info: dict = field(default_factory=dict)
+    raw_status: str = ""
+
+    def __post_init__(self):
+        # Backends pass their own words as ``status``; keep them as ``raw_status``
+        # and report the one vocabulary.
+        if not self.raw_status:
+            object.__setattr__(self, "raw_status", str(self.status))
+        if self.status not in STATUSES or (self.status == "solved") != bool(self.success):
+            object.__setattr__(self, "status",
+                               normalize_status(str(self.status), bool(self.success)))

@@ -36,9 +36,14 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     inequality's) row and column are replaced by the identity, fixing
     ``x_i - lb_i = 0`` (``z_j = 0``).  Returns ``(x, y, z, w)`` in
     :mod:`footqp.problem`'s convention (``w`` and ``z`` zero off the set).
-    A singular but consistent system (dependent active constraints) is solved
-    in the least-squares sense; an inconsistent one raises
-    ``numpy.linalg.LinAlgError``.
+
+    A singular but consistent system (dependent active constraints, e.g. all the
+    load on one head with the heel unloaded: LICQ fails) still has a unique ``x``
+    but a whole polytope of multipliers; the minimum-norm ones may have the wrong
+    signs although valid ones exist.  Then the multipliers are recomputed by
+    non-negative least squares on the active constraints
+    (:func:`sign_feasible_multipliers`), so the set is judged by multipliers that
+    can certify it.  An inconsistent system raises ``numpy.linalg.LinAlgError``.
     """
     n, me = qp.n, qp.m_eq
     keep = np.concatenate([~bounds, np.ones(me, bool), ineq])
@@ -47,25 +52,73 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     rhs = np.where(keep, qp.shifted_rhs, 0.0)
     try:
         sol = np.linalg.solve(K, rhs)
+        singular = False
     except np.linalg.LinAlgError as exc:
-        # Dependent active constraints (LICQ fails, e.g. all load on one head with
-        # the heel unloaded): if the system is consistent, x is still unique and the
-        # multipliers are not; take the minimum-norm ones.  An inconsistent system
-        # means the guessed set cannot hold.
         sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
         if not np.abs(K @ sol - rhs).max() <= 1e-10 * max(1.0, np.abs(rhs).max()):
             raise np.linalg.LinAlgError(
                 "the active set gives an inconsistent KKT system"
             ) from exc
+        singular = True
     x = qp.lb + sol[:n]
     y = sol[n : n + me]
     z = sol[n + me :]
     w = np.where(bounds, qp.kkt_matrix[:n] @ sol + qp.P @ qp.lb + qp.q, 0.0)
+    if singular:
+        td = _tolerances(qp, x, y, z, w)[1]
+        if (w < -td).any() or (z < -td).any():
+            better = sign_feasible_multipliers(qp, x, bounds, ineq)
+            if better is not None:
+                y, z, w = better
     return x, y, z, w
 
 
-def _tolerance(qp: QuadraticProgram) -> float:
-    return 1e-13 * qp.data_scale
+def sign_feasible_multipliers(qp: QuadraticProgram, x: np.ndarray, bounds: np.ndarray,
+                              ineq: np.ndarray):
+    """``(y, z, w)`` with ``z, w >= 0`` supported on the active set, solving
+    stationarity at ``x`` exactly, or ``None`` if there are none.
+
+    Non-negative least squares (``scipy.optimize.nnls``) on
+    ``A'(y+ - y-) + G_S' z_S - w_B = -(P x + q)``; accepted when the residual is a
+    rounding error of the gradient's scale.
+    """
+    try:
+        from scipy.optimize import nnls
+    except ImportError:  # pragma: no cover - scipy comes with clarabel and cvxpy
+        return None
+    g = qp.P @ x + qp.q
+    me = qp.m_eq
+    GS = qp.G[ineq]
+    EB = np.eye(qp.n)[:, bounds]
+    M = np.hstack([qp.A.T, -qp.A.T, GS.T, -EB])
+    try:
+        u, _ = nnls(M, -g, maxiter=50 * max(1, M.shape[1]))
+    except RuntimeError:  # iteration limit
+        return None
+    scale = max(np.abs(g).max(initial=0.0), np.abs(qp.q).max(initial=0.0),
+                np.abs(M * u).max(initial=0.0), np.finfo(float).tiny)
+    if not np.abs(M @ u + g).max(initial=0.0) <= 1e-12 * scale:
+        return None
+    y = u[:me] - u[me : 2 * me]
+    z = np.zeros(qp.m_in)
+    z[ineq] = u[2 * me : 2 * me + GS.shape[0]]
+    w = np.zeros(qp.n)
+    w[bounds] = u[2 * me + GS.shape[0] :]
+    return y, z, w
+
+
+def _tolerances(qp: QuadraticProgram, x, y, z, w) -> tuple[float, float]:
+    """Sign tolerances ``(primal, dual)`` of an iterate: ``1e-13`` times the
+    certificate's scales (:class:`footqp.problem.KKTResiduals`), so the decisions
+    do not change when ``P`` and ``q`` (or ``b, h, lb``) are rescaled."""
+    tiny = np.finfo(float).tiny
+    sp = max(qp.primal_data_scale, float(np.abs(x).max(initial=0.0)), tiny)
+    sd = max(float(np.abs(qp.P @ x + qp.q).max(initial=0.0)),
+             float(np.abs(qp.q).max(initial=0.0)),
+             float(np.abs(qp.A.T @ y).max(initial=0.0)),
+             float(np.abs(qp.G.T @ z).max(initial=0.0)),
+             float(np.abs(w).max(initial=0.0)), tiny)
+    return 1e-13 * sp, 1e-13 * sd
 
 
 def solve_active_set(
@@ -79,7 +132,6 @@ def solve_active_set(
     Returns ``(x, y, z, w, active_set, iterations, how)`` where ``how`` is
     ``"active-set"`` or ``"lemke-fallback"``.
     """
-    tol = _tolerance(qp)
     if initial is None:
         bounds = np.zeros(qp.n, dtype=bool)
         ineq = np.zeros(qp.m_in, dtype=bool)
@@ -99,8 +151,9 @@ def solve_active_set(
         if not np.all(np.isfinite(x)):
             break
         slack = qp.h - qp.G @ x
-        new_bounds = np.where(bounds, w > tol, x - qp.lb < -tol)
-        new_ineq = np.where(ineq, z > tol, slack < -tol)
+        tp, td = _tolerances(qp, x, y, z, w)
+        new_bounds = np.where(bounds, w > td, x - qp.lb < -tp)
+        new_ineq = np.where(ineq, z > td, slack < -tp)
         if np.array_equal(new_bounds, bounds) and np.array_equal(new_ineq, ineq):
             # free variables may sit a rounding error below their bound (weakly
             # active: x_i = lb_i with w_i = 0); put them on it

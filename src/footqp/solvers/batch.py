@@ -218,10 +218,13 @@ def solve_batch(
             iterations[k] += it
             fallback[k] = True
 
-    x = np.maximum(x, 0.0)  # weakly active variables a rounding error below 0
+    # weakly active variables a rounding error below 0: clipped, the clipped part
+    # counted in the certificate (a large one fails it)
+    clipped = np.maximum(-x.min(axis=1, initial=0.0), 0.0)
+    x = np.maximum(x, 0.0)
     grad = _grad(P, A, G, x, y, z, q)
-    w = np.where(bounds, grad, 0.0)
-    residual = kkt_residual_max(A, G, b, h, x, z, w, grad)
+    w = np.where(bounds, np.maximum(grad, 0.0), 0.0)
+    residual = kkt_residual_max(A, G, b, h, x, z, w, grad, y=y, q=q, clipped=clipped)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback)
 
 
@@ -242,26 +245,24 @@ def _grad(P, A, G, x, y, z, q):
     return out
 
 
-def kkt_residual_max(A, G, b, h, x, z, w, grad):
-    """Max KKT residual per QP (primal, dual, complementarity; lb = 0), batched.
+def kkt_residual_max(A, G, b, h, x, z, w, grad, *, y, q, clipped=None):
+    """The certificate per QP (``lb = 0``), batched: ``KKTResiduals.max`` of each row.
 
-    The terms of :func:`footqp.problem.kkt_residuals` for stacked points
-    ``(N, n)`` (``grad = P x + q + A'y + G'z``), as columns of one array so a
-    single row-wise max reduces them.  ``A`` and ``G`` are shared ``(m, n)`` or
-    stacked ``(N, m, n)``.
+    :func:`footqp.problem.kkt_residual_arrays` (the one definition, relative to
+    the scales of :class:`footqp.problem.KKTResiduals`) for stacked points
+    ``(N, n)`` with ``grad = P x + q + A'y + G'z``.  ``A`` and ``G`` are shared
+    ``(m, n)`` or stacked ``(N, m, n)``.  ``clipped`` ``(N,)``: how far below 0 the
+    point was before it was clipped (counted relative to the primal scale).
     """
-    slack = h - _matvec(G, x)
-    terms = np.concatenate(
-        [
-            np.abs(_matvec(A, x) - b),  # equalities
-            -slack,  # inequalities (a positive slack does not count: max with 0 below)
-            -x,  # bounds
-            np.abs(grad - w),  # stationarity
-            -w,
-            -z,  # dual signs
-            np.abs(np.minimum(w, x)),
-            np.abs(np.minimum(z, slack)),  # complementarity (natural residual)
-        ],
-        axis=1,
-    )
-    return np.maximum(terms.max(axis=1), 0.0)
+    from ..problem import kkt_residual_arrays
+
+    y = np.asarray(y, float).reshape(x.shape[0], -1)
+    z = np.asarray(z, float).reshape(x.shape[0], -1)
+    g = grad - (y @ A if A.ndim == 2 else np.einsum("kij,ki->kj", A, y))
+    if G.shape[-2]:
+        g = g - (z @ G if G.ndim == 2 else np.einsum("kij,ki->kj", G, z))
+    primal, dual, comp, sp, _ = kkt_residual_arrays(A, G, b, h, 0.0, q, x, y, z, w, g)
+    out = np.maximum(np.maximum(primal, dual), comp)
+    if clipped is not None:
+        out = np.maximum(out, clipped / sp)
+    return np.where(np.isnan(out), np.inf, out)

@@ -60,6 +60,36 @@ def _lexicographic_row(T: np.ndarray, rows: np.ndarray, col: np.ndarray, k: int,
     return int(cand[0])
 
 
+def _ray_verdict(M, q, T, basis, entering, k) -> str:
+    """What a secondary ray proves.
+
+    Along the ray the entering variable grows by ``t`` and the basic ones change by
+    ``-T[:, entering] t``; its ``z`` part ``u >= 0`` is, for a copositive-plus ``M``
+    (the LCP of a convex QP), a Farkas certificate of infeasibility: ``M'u <= 0``
+    and ``q'u < 0`` (then no ``z >= 0`` has ``Mz + q >= 0``: ``0 <= u'(Mz + q) =
+    z'M'u + q'u < 0``; Cottle, Pang & Stone, Thm 4.4.13).  The certificate is checked
+    on the data, so "no solution" is said only when it holds; otherwise the method
+    cannot decide (``M`` not copositive-plus, or rounding).
+    """
+    d = np.zeros(2 * k + 1)
+    d[entering] = 1.0
+    d[basis] -= T[:, entering]
+    u = d[k : 2 * k]
+    unorm = np.abs(u).max(initial=0.0)
+    if unorm > 0:
+        u = u / unorm
+        tol = 1e-9
+        mscale = max(np.abs(M).max(initial=0.0), np.finfo(float).tiny)
+        qscale = max(np.abs(q).max(initial=0.0), np.finfo(float).tiny)
+        if (u.min() >= -tol and (M.T @ u).max(initial=0.0) <= tol * mscale
+                and q @ u < -tol * qscale):
+            return ("no solution: ray termination with a Farkas certificate u >= 0, "
+                    "M'u <= 0, q'u < 0 (checked on the data): the LCP (hence the QP) is "
+                    "infeasible")
+    return ("ray termination: Lemke's method cannot decide (the ray is no certificate "
+            "of infeasibility: M is not copositive-plus, or rounding)")
+
+
 def lemke(
     lcp: LinearComplementarityProblem,
     *,
@@ -120,7 +150,7 @@ def lemke(
         cmax = np.abs(col).max()
         pos = np.flatnonzero(col > pivot_tol * max(cmax, 1.0))
         if pos.size == 0:
-            status = "ray termination: the LCP (hence the QP) has no solution"
+            status = _ray_verdict(M, q, T, basis, entering, k)
             break
         rhs = np.maximum(T[pos, -1], 0.0)
         ratios = rhs / col[pos]
