@@ -318,3 +318,55 @@ def test_cli_json_jacobian(capsys):
     assert out["degenerate"] == []
     assert main(["solve", "--case", "20", "--jacobian", "heel_load"]) == 2
     assert "footqp: error:" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- studies
+EXAMPLES = __import__("pathlib").Path(__file__).resolve().parents[1] / "examples"
+
+
+def _example(name):
+    import runpy
+
+    return runpy.run_path(str(EXAMPLES / name), run_name="example")
+
+
+def test_offload_fifth_metatarsal_study(capsys, tmp_path):
+    ns = _example("offload_fifth_metatarsal.py")
+    png = tmp_path / "offload.png"
+    assert ns["main"](["--grid", "3", "--plot", str(png)]) == 0  # 0: optimum beats the grid
+    out = capsys.readouterr().out
+    assert "the optimum is at least as good" in out and png.stat().st_size > 0
+    params = PARAMS
+    z, sol, _ = ns["optimise"](params)
+    base = footqp.solve(params, paper_case(12))
+    assert sol.R[4] < 0.5 * base.R[4]
+    assert np.all(sol.R[:4] <= ns["CAP"] + 1e-9)
+    # first-order optimality (KKT): grad R5 + sum mu_c grad c = 0 with mu >= 0 over the
+    # active caps R_j <= CAP and the active bounds of (beta, s1..s4)
+    from scipy.optimize import nnls
+
+    jac = jacobian(params, ns["_case"](z), ns["WRT"], solver=SOLVER)
+    assert not jac.degenerate
+    lo = np.array([ns["BETA_RANGE"][0]] + [ns["PAD_RANGE"][0]] * 4)
+    hi = np.array([ns["BETA_RANGE"][1]] + [ns["PAD_RANGE"][1]] * 4)
+    active = [jac.matrix[j] for j in range(4) if sol.R[j] >= ns["CAP"] - 1e-7]
+    active += [np.eye(5)[i] for i in range(5) if z[i] >= hi[i] - 1e-7]
+    active += [-np.eye(5)[i] for i in range(5) if z[i] <= lo[i] + 1e-7]
+    _, residual = nnls(np.array(active).T, -jac.matrix[4])
+    assert residual <= 1e-6 * np.abs(jac.matrix[4]).max()
+
+
+def test_identify_joint_alpha_study(capsys):
+    ns = _example("identify_joint_alpha.py")
+    assert ns["main"]([]) == 0
+    out = capsys.readouterr().out
+    assert "head loads identify:" in out and "singular values" in out
+    names = PARAMS.joint_names
+    truth = np.array([ns["TRUE_ALPHA"][n] for n in names])
+    # noise-free data: the least squares recovers every constant the data determine
+    R = ns["head_loads"](PARAMS, truth)
+    alpha, _ = ns["identify"](PARAMS, R, np.full(len(names), 10.0))
+    np.testing.assert_allclose(ns["head_loads"](PARAMS, alpha), R, rtol=0, atol=1e-9)
+    for n in ("metatarsal_base_5", "calcaneocuboid", "talonavicular"):
+        i = names.index(n)
+        assert abs(alpha[i] - truth[i]) < 1e-3 * truth[i], n

@@ -1,0 +1,147 @@
+"""Identify the per-joint constants alpha from measured head loads, by least squares.
+
+The paper leaves the joint constants to "future experimental studies".  Suppose a
+force plate measures the five head loads ``R_1..R_5`` of one foot standing in
+several ways (heel down and raised, the floor tilted): which of the ten joint
+constants do those loads determine?
+
+Synthetic experiment: a "true" foot with distinct constants per joint, nine load
+cases (heel height 0, 5, 10 cm x floor tilt -2, 0, +2 deg), head loads with
+Gaussian noise of standard deviation ``NOISE`` (fraction of W).  The constants are
+recovered by ``scipy.optimize.least_squares`` (bounds alpha >= 0) with the exact
+Jacobian of the head loads from ``solve_many(..., jacobian=...)`` (all nine cases
+in one vectorised, certified call per iteration).
+
+Identifiability: the singular values of the Jacobian (per relative change of each
+alpha) and the standard error of each constant, ``NOISE * sqrt(diag((J'J)^-1))``:
+a joint whose standard error is a large fraction of its value is not determined by
+head loads.
+
+Run ``python examples/identify_joint_alpha.py [--plot FILE.png] [--seed N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+import footqp
+
+#: Standard deviation of the measured head loads (fraction of W).
+NOISE = 0.002
+TRUE_ALPHA = {  # deg per W L
+    "metatarsal_base_1": 6.0, "metatarsal_base_2": 9.0, "metatarsal_base_3": 12.0,
+    "metatarsal_base_4": 8.0, "metatarsal_base_5": 10.0, "cuneonavicular_1": 7.0,
+    "cuneonavicular_2": 5.0, "cuneonavicular_3": 4.0, "calcaneocuboid": 14.0,
+    "talonavicular": 11.0,
+}
+HEEL_CM = (0.0, 5.0, 10.0)
+BETA_DEG = (-2.0, 0.0, 2.0)
+
+
+def _cases():
+    h, b = np.meshgrid(HEEL_CM, BETA_DEG, indexing="ij")
+    return h.ravel(), b.ravel()
+
+
+def head_loads(params, alpha, *, jacobian: bool = False):
+    """``R (cases, 5)`` (and ``dR/dalpha (cases, 5, J)``) of every load case."""
+    h, b = _cases()
+    names = params.joint_names
+    out = footqp.solve_many(
+        params, heel_height_cm=h, beta_deg=b, joint_alpha_deg=np.asarray(alpha, float),
+        jacobian=[f"joint_alpha_deg:{n}" for n in names] if jacobian else None,
+    )
+    if not jacobian:
+        return out.R
+    return out.R, out.jacobian.matrix[:, :5, :]
+
+
+def identify(params, measured, start):
+    """Least squares with the exact Jacobian: ``(alpha, result)``."""
+    from scipy.optimize import least_squares
+
+    def residual(alpha):
+        return (head_loads(params, alpha) - measured).ravel() / NOISE
+
+    def jac(alpha):
+        _, J = head_loads(params, alpha, jacobian=True)
+        return J.reshape(-1, J.shape[-1]) / NOISE
+
+    res = least_squares(residual, start, jac=jac, bounds=(0.0, np.inf), method="trf",
+                        x_scale=np.maximum(start, 1.0), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    return res.x, res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--plot", metavar="FILE", help="write a figure (PNG)")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+
+    params = footqp.load_parameters()
+    names = params.joint_names
+    truth = np.array([TRUE_ALPHA[n] for n in names])
+    rng = np.random.default_rng(args.seed)
+    R_true, J = head_loads(params, truth, jacobian=True)
+    measured = R_true + NOISE * rng.standard_normal(R_true.shape)
+    start = np.full(len(names), 10.0)  # the paper's single alpha for every joint
+    alpha, res = identify(params, measured, start)
+
+    Jm = J.reshape(-1, len(names))
+    _, sv, vt = np.linalg.svd(Jm * truth)  # per relative change of each alpha
+    cov = NOISE**2 * np.linalg.pinv(Jm.T @ Jm)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    rel = se / truth
+    n_meas = R_true.size
+    print(f"{len(HEEL_CM) * len(BETA_DEG)} load cases (heel {HEEL_CM} cm x beta {BETA_DEG} deg), "
+          f"{n_meas} head loads, noise sd {NOISE} W; start alpha = 10 for every joint")
+    print(f"least squares: {res.nfev} evaluations, {res.njev} exact Jacobians, cost "
+          f"{res.cost:.3g} (expected ~{(n_meas - len(names)) / 2:.0f} at the noise level)")
+    print(f"  {'joint':<20s} {'true':>6s} {'found':>8s} {'error':>8s} {'std.err':>8s}  verdict")
+    for n, t, a, s, r in zip(names, truth, alpha, se, rel, strict=True):
+        verdict = "identified" if r < 0.1 else ("weakly" if r < 0.5 else "NOT identified")
+        print(f"  {n:<20s} {t:6.2f} {a:8.3f} {a - t:+8.3f} {s:8.3f}  {verdict}")
+    print("singular values of dR/d(log alpha): " + ", ".join(f"{v:.2e}" for v in sv))
+    print(f"condition number {sv[0] / sv[-1]:.2e}; recovery error max |found - true| = "
+          f"{np.abs(alpha - truth).max():.3f} deg/WL (median "
+          f"{np.median(np.abs(alpha - truth)):.3f})")
+    weakest = vt[-1] / np.abs(vt[-1]).max()
+    parts = [f"{w:+.2f} {n}" for w, n in sorted(zip(weakest, names, strict=True),
+                                                 key=lambda t: -abs(t[0])) if abs(w) > 0.2]
+    print("least determined combination of log(alpha): " + " ".join(parts))
+    good = [n for n, r in zip(names, rel, strict=True) if r < 0.1]
+    bad = [n for n, r in zip(names, rel, strict=True) if r >= 0.5]
+    print("head loads identify: " + (", ".join(good) or "none"))
+    print("head loads cannot identify: " + (", ".join(bad) or "none"))
+    if args.plot:
+        _plot(names, truth, alpha, se, sv, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _plot(names, truth, alpha, se, sv, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    x = np.arange(len(names))
+    ax1.bar(x - 0.2, truth, 0.4, label="true")
+    ax1.errorbar(x + 0.2, alpha, yerr=se, fmt="o", label="found +- std. error")
+    ax1.set_xticks(x, [n.replace("metatarsal_base_", "base ") for n in names], rotation=60,
+                   fontsize=7)
+    ax1.set(ylabel="alpha (deg per W L)", title="Recovered joint constants")
+    ax1.legend(fontsize=8)
+    ax2.semilogy(np.arange(1, len(sv) + 1), sv, "o-")
+    ax2.set(xlabel="index", ylabel="singular value", title="dR / d log(alpha)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
