@@ -443,3 +443,16 @@ def test_readme_refusal_table_rows_are_real(capsys, tmp_path, monkeypatch):
             continue  # the sweep rows belong to test_sweep*.py
         code, _, err = run(capsys, *argv)
         assert code == 2 and err.count("footqp: error:") == 1, (row, err)
+
+
+@pytest.mark.parametrize("alpha", ["1e10", "1e300"])
+def test_alpha_beyond_precision_is_refused_before_solving(capsys, alpha):
+    # 1e10 deg/WL used to reach the solver and fail there ("polish failed")
+    line = assert_one_error(*run(capsys, "solve", "--alpha-deg", alpha), "alpha_deg", "1e+06")
+    assert "solver" not in line
+
+
+def test_soft_but_allowed_alpha_is_certified(capsys, foot_params):
+    data = _solve_json(capsys, "--alpha-deg", "1e6")
+    ref = footqp.solve(foot_params, footqp.LoadCase(alpha_deg=1e6), solver="active-set")
+    np.testing.assert_allclose(data["R"], ref.R, rtol=0, atol=1e-8)

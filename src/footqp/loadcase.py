@@ -201,6 +201,24 @@ def check_floor_offsets(value, *, name: str = "floor_offset_cm") -> tuple[float,
     return vals
 
 
+#: Largest joint constant, degrees per W L (the paper's largest is 100): softer joints
+#: make the compliance so large that the QP's numbers lose their precision.
+MAX_ALPHA_DEG = 1e6
+
+
+def _one_alpha(name: str, value) -> float:
+    fv = _finite(name, value)
+    if fv < 0:
+        raise LoadCaseError(name, value, "must be >= 0")
+    if fv > MAX_ALPHA_DEG:
+        raise LoadCaseError(
+            name, value,
+            f"must be at most {MAX_ALPHA_DEG:g} degrees per W L (the paper's softest joints "
+            "have 100); softer joints leave the model's numbers without precision",
+        )
+    return fv
+
+
 def _alpha(alpha):
     if alpha is None:
         return None

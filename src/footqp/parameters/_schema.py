@@ -634,6 +634,12 @@ class FootParameters:
             fv = _finite_scalar(f"joint_alpha_deg_per_WL.{k}", v)
             if fv < 0:
                 raise ParameterError(f"joint_alpha_deg_per_WL.{k}", v, "must be >= 0")
+            if fv > 1e6:  # as LoadCase.alpha_deg (footqp.loadcase.MAX_ALPHA_DEG)
+                raise ParameterError(
+                    f"joint_alpha_deg_per_WL.{k}", v,
+                    "must be at most 1e+06 degrees per W L (the paper's softest joints have "
+                    "100); softer joints leave the model's numbers without precision",
+                )
             out[k] = fv
         object.__setattr__(self, "joint_alpha_deg_per_WL", out)
 
