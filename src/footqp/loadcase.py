@@ -223,24 +223,12 @@ def _alpha(alpha):
     if alpha is None:
         return None
     if isinstance(alpha, Mapping):
-        out = {}
-        for k, v in alpha.items():
-            fv = _finite(f"alpha_deg[{k!r}]", v)
-            if fv < 0:
-                raise LoadCaseError(f"alpha_deg[{k!r}]", v, "must be >= 0")
-            out[str(k)] = fv
-        return out
+        return {str(k): _one_alpha(f"alpha_deg[{k!r}]", v) for k, v in alpha.items()}
     if np.ndim(alpha) == 0:
-        fv = _finite("alpha_deg", alpha)
-        if fv < 0:
-            raise LoadCaseError("alpha_deg", alpha, "must be >= 0")
-        return fv
+        return _one_alpha("alpha_deg", alpha)
     if isinstance(alpha, (str, bytes)) or np.ndim(alpha) != 1:
         raise LoadCaseError(
             "alpha_deg", alpha,
             "must be a number, a flat list (one per joint) or a mapping joint -> number",
         )
-    vals = tuple(_finite("alpha_deg", v) for v in alpha)
-    if any(v < 0 for v in vals):
-        raise LoadCaseError("alpha_deg", alpha, "must be >= 0")
-    return vals
+    return tuple(_one_alpha("alpha_deg", v) for v in alpha)
