@@ -75,9 +75,8 @@ def test_fig11_contact_drawn_only_where_it_differs(results):
 
 def test_paper_figures_from_json_without_contact(tmp_path, results):
     data = results_to_json(reproduce_paper())  # no contact solutions, JSON form
-    paths = plot_paper_figures(data, tmp_path)
-    assert [p.name for p in paths] == [f"fig{n:02d}.png" for n in FIGURES]
-    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
+    (path,) = plot_paper_figures(data, tmp_path, figures=(8,))
+    assert path.name == "fig08.png" and path.read_bytes()[:4] == b"\x89PNG"
     fig = paper_figure(data, 7)
     try:
         assert not any(_lines(ax, "contact") for ax in fig.axes)

@@ -36,7 +36,7 @@ from ._common import (
 __all__ = ["COMMANDS", "build_parser", "command", "main"]
 
 #: Subcommand modules, in the order they appear in ``footqp --help``.
-_COMMAND_MODULES = ("params", "reproduce", "solve", "solvers", "sweep", "export", "plot")
+_COMMAND_MODULES = ("params", "reproduce", "solve", "solvers", "sweep", "export", "plot", "report")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,11 +7,12 @@ import sys
 
 from ._common import (
     EXIT_OK,
+    _add_load_case_flags,
     _add_params_and_solver,
-    _load_case_from_args,
     _print_help,
     _solve_kwargs,
     command,
+    labelled_load_case,
 )
 
 
@@ -21,32 +22,12 @@ def _png_path(text: str) -> str:
     return text
 
 
-def _add_load_case(p) -> None:
+def _add_floor_offset(p) -> None:
     from .solve import _floor_offsets
 
-    p.add_argument("--case", type=int, metavar="N",
-                   help="a case of Table 1 (1..28); other load-case flags override it")
-    p.add_argument("--heel-height-cm", type=float, metavar="H",
-                   help="heel height, cm (default 0: heel down)")
-    p.add_argument("--heel-load", type=float, metavar="F",
-                   help="heel share R0 in [0, 1), of W (heel down only; default 0)")
-    p.add_argument("--moment", type=float, metavar="M",
-                   help="prescribe the talus moment M, in W L (heel down only); R0 follows")
-    p.add_argument("--beta-deg", type=float, metavar="DEG",
-                   help="floor tilt beta, degrees, + supination (default 0)")
-    p.add_argument("--alpha-deg", type=float, metavar="A",
-                   help="joint constant, degrees per W L, all joints (default: the case's, "
-                   "or the parameter set's per-joint values)")
     p.add_argument("--floor-offset-cm", type=_floor_offsets, metavar="S1,S2,S3,S4,S5",
-                   help="support heights under heads 1..5 above the floor plane, cm")
-    p.add_argument("--metatarsals", choices=("flexible", "rigid"),
-                   help="bone model (default flexible)")
-    p.add_argument("--metatarsal-model", choices=("printed", "section"),
-                   help="bone compliance: the paper's printed diagonals or section "
-                   "quadrature (default printed)")
-    p.add_argument("--kinematics", choices=("paper", "exact"),
-                   help="heel-up kinematics: 'paper' reproduces Table 1 (default), 'exact' "
-                   "keeps the sin(theta) terms of eqs. 3, 5")
+                   help="support heights under heads 1..5 above the floor plane, cm "
+                   "(default: none)")
 
 
 @command
@@ -66,7 +47,8 @@ def _register_plot(sub) -> None:
         "floor) and a view from below of the heads and the heel, each load a disc of area "
         "proportional to R_j (lifted heads hollow, with their gap in mm).",
     )
-    _add_load_case(f)
+    _add_load_case_flags(f)
+    _add_floor_offset(f)
     _add_params_and_solver(f)
     f.add_argument("--compare", choices=("bilateral",),
                    help="'bilateral': draw the paper's signs-ignored solution (eq. 21) beside "
@@ -85,11 +67,9 @@ def _cmd_plot_foot(args: argparse.Namespace) -> int:
     from ..plotting.foot import plot_foot
 
     params = load_parameters(args.params)
-    case = _load_case_from_args(args)
+    case, label = labelled_load_case(args, params)
     sol = solve(params, case, **_solve_kwargs(args))
-    title = None
-    if args.case is not None:
-        title = f"case {args.case} of Table 1: {case.describe()}"
+    title = f"{label} (Table 1): {case.describe()}" if label else None
     path = plot_foot(sol, args.out, compare_bilateral=args.compare == "bilateral", title=title)
     print(f"wrote {path}", file=sys.stderr)
     return EXIT_OK

@@ -277,6 +277,7 @@ def plot_paper_figures(
     outdir: str | os.PathLike,
     *,
     contact: bool | None = None,
+    figures=tuple(FIGURES),
 ) -> list[Path]:
     """Write figures 7-11 as ``outdir/fig07.png`` .. ``outdir/fig11.png``.
 
@@ -287,6 +288,8 @@ def plot_paper_figures(
     contact
         Draw the contact solutions where they differ: ``None`` = when the results
         carry them.
+    figures
+        Which of 7..11 to write (default: all).
 
     Returns
     -------
@@ -302,5 +305,5 @@ def plot_paper_figures(
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     return [
-        plot_figure(results, n, outdir / f"fig{n:02d}.png", contact=contact) for n in FIGURES
+        plot_figure(results, n, outdir / f"fig{n:02d}.png", contact=contact) for n in figures
     ]

@@ -1,0 +1,349 @@
+"""Render :func:`footqp.report.build_report` data as HTML or Markdown.
+
+Both formats are written by one function, :func:`_content`, through a small
+writer interface (``h``, ``p``, ``table``, ``img``, ``items``), so the HTML and
+the Markdown report hold the same sections, tables and figures.  Every number
+printed here comes from the report data; the words around them are fixed.
+"""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = ["diff_class", "ratio_class", "render_html", "render_markdown"]
+
+#: ``|difference|`` thresholds of the cell colours (non-dimensional), smallest first.
+DIFF_CLASSES = ((5e-4, "d0"), (1e-3, "d1"), (1e-2, "d2"), (float("inf"), "d3"))
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:2em auto;
+max-width:1250px;color:#222;line-height:1.4;padding:0 1em}
+h1{font-size:1.6em}h2{border-bottom:2px solid #ccc;padding-bottom:.2em;margin-top:1.8em}
+table{border-collapse:collapse;margin:.6em 0;font-size:.82em}
+td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}
+th{background:#eee}td.l,th.l{text-align:left;white-space:normal}
+.d0{background:#d9f2d9}.d1{background:#fff3b0}.d2{background:#ffd199}.d3{background:#f4a6a6}
+.bad{color:#b00020;font-weight:bold}.note{color:#555;font-size:.9em}
+#table1 td{white-space:nowrap}
+img{max-width:100%;border:1px solid #ddd;margin:.4em 0}
+code{background:#f4f4f4;padding:0 3px}
+"""
+
+_CHECK_IMAGES = """
+window.addEventListener('load', function () {
+  var imgs = document.images, bad = 0;
+  for (var i = 0; i < imgs.length; i++) {
+    var ok = imgs[i].complete && imgs[i].naturalWidth > 0;
+    imgs[i].setAttribute('data-decoded', ok ? 'yes' : 'no');
+    if (!ok) { bad++; }
+  }
+  document.body.setAttribute('data-images', imgs.length);
+  document.body.setAttribute('data-broken-images', bad);
+});
+"""
+
+
+def diff_class(value: float) -> str:
+    """The colour class of a difference: d0 < 5e-4 <= d1 < 1e-3 <= d2 < 1e-2 <= d3."""
+    a = abs(float(value))
+    for limit, name in DIFF_CLASSES:
+        if a < limit:
+            return name
+    return DIFF_CLASSES[-1][1]
+
+
+class _Html:
+    def __init__(self, title: str):
+        self.out = [f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+                    f"<title>{html.escape(title)}</title><style>{_CSS}</style>"
+                    f"<script>{_CHECK_IMAGES}</script></head><body>"]
+
+    def h(self, level: int, text: str, anchor: str | None = None) -> None:
+        ident = f' id="{anchor}"' if anchor else ""
+        self.out.append(f"<h{level}{ident}>{html.escape(text)}</h{level}>")
+
+    def p(self, text: str, cls: str | None = None) -> None:
+        c = f' class="{cls}"' if cls else ""
+        self.out.append(f"<p{c}>{html.escape(text)}</p>")
+
+    def items(self, texts: Sequence[str]) -> None:
+        self.out.append("<ul>" + "".join(f"<li>{html.escape(t)}</li>" for t in texts) + "</ul>")
+
+    def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]], *,
+              ident: str | None = None, left: int = 0) -> None:
+        """``rows``: cells are text or ``(text, css class, tooltip)``."""
+        i = f' id="{ident}"' if ident else ""
+        parts = [f"<table{i}><thead><tr>"]
+        parts += [f'<th{" class=l" if k < left else ""}>{html.escape(h)}</th>'
+                  for k, h in enumerate(header)]
+        parts.append("</tr></thead><tbody>")
+        for row in rows:
+            parts.append("<tr>")
+            for k, cell in enumerate(row):
+                text, cls, tip = cell if isinstance(cell, tuple) else (cell, None, None)
+                classes = " ".join(c for c in ("l" if k < left else None, cls) if c)
+                attr = (f' class="{classes}"' if classes else "") + (
+                    f' title="{html.escape(tip)}"' if tip else "")
+                parts.append(f"<td{attr}>{html.escape(str(text))}</td>")
+            parts.append("</tr>")
+        parts.append("</tbody></table>")
+        self.out.append("".join(parts))
+
+    def img(self, b64: str, alt: str) -> None:
+        self.out.append(f'<figure><img src="data:image/png;base64,{b64}" '
+                        f'alt="{html.escape(alt)}"><figcaption class="note">'
+                        f"{html.escape(alt)}</figcaption></figure>")
+
+    def text(self) -> str:
+        return "\n".join([*self.out, "</body></html>\n"])
+
+
+class _Markdown:
+    def __init__(self, title: str):
+        self.out: list[str] = []
+
+    def h(self, level: int, text: str, anchor: str | None = None) -> None:
+        self.out.append("#" * level + " " + text + "\n")
+
+    def p(self, text: str, cls: str | None = None) -> None:
+        self.out.append(text + "\n")
+
+    def items(self, texts: Sequence[str]) -> None:
+        self.out.append("\n".join(f"- {t}" for t in texts) + "\n")
+
+    def table(self, header, rows, *, ident=None, left=0) -> None:
+        def cell(c):
+            text = c[0] if isinstance(c, tuple) else c
+            return str(text).replace("|", "\\|")
+
+        lines = ["| " + " | ".join(header) + " |",
+                 "|" + "|".join("---" if k < left else "---:" for k in range(len(header))) + "|"]
+        lines += ["| " + " | ".join(cell(c) for c in row) + " |" for row in rows]
+        self.out.append("\n".join(lines) + "\n")
+
+    def img(self, b64: str, alt: str) -> None:
+        self.out.append(f"![{alt}](data:image/png;base64,{b64})\n")
+
+    def text(self) -> str:
+        return "\n".join(self.out)
+
+
+def _f(x: float, prec: int = 4) -> str:
+    return f"{float(x) + 0.0:.{prec}f}"  # + 0.0: no "-0.0000" for a zero from the left
+
+
+def ratio_class(ratio: float) -> str:
+    """Colour of a section/printed ratio: within 5 % green, 20 % yellow, else (or < 0) red."""
+    r = float(ratio)
+    if r <= 0:
+        return "d3"
+    dev = abs(r - 1.0)
+    return "d0" if dev < 0.05 else ("d1" if dev < 0.2 else "d3")
+
+
+def _diff_cell(calc: float, diff: float, prec: int = 5):
+    return (_f(calc, prec), diff_class(diff), f"difference {diff:+.2e}")
+
+
+def _vec(v, prec: int = 4) -> str:
+    return "(" + ", ".join(_f(x, prec) for x in v) + ")"
+
+
+def _cases(ns) -> str:
+    ns = list(ns)
+    return ", ".join(map(str, ns)) if ns else "none"
+
+
+def _content(w, r: dict[str, Any]) -> None:
+    v = r["versions"]
+    w.h(1, r["title"])
+    w.p(f"Generated {r['generated_utc']} by footqp {v['footqp']} in {r['elapsed_s']:.1f} s. "
+        "Every number below was computed by the run that wrote this file; the only fixed "
+        "inputs are the parameter set and the numbers the paper prints.", "note")
+    w.p("Non-dimensional units throughout: forces / W, lengths / L, moments / (W L); "
+        "the model and its derivation are in docs/model.md.", "note")
+
+    w.h(2, "1. Versions and parameter set", "versions")
+    w.table(["package", "version"], [[k, val] for k, val in v.items()], left=1)
+    par = r["parameters"]
+    w.p(f"Parameter set {par['name']!r}: {par['citation']}")
+    w.table(["field", "value", "unit", "source", "inferred"],
+            [[x["field"], x["value"], x["unit"], x["source"],
+              ("INFERRED", "bad", None) if x["inferred"] else ""] for x in par["rows"]], left=4)
+
+    w.h(2, "2. Table 1: printed and computed", "table1")
+    m = r["table1_max"]
+    w.p(f"The paper's bilateral method (eq. 21), paper kinematics, printed bone compliances. "
+        f"Largest differences over the {len(r['table1'])} cases: max |ΔT| = {m['dT']:.5f} "
+        f"(case {m['dT_case']}), max |ΔM| = {m['dM']:.5f} (case {m['dM_case']}); Table 1 "
+        f"prints 3 decimals. Computed cells are coloured by |computed − printed|: "
+        f"green < 5e-4, yellow < 1e-3, orange < 1e-2, red ≥ 1e-2 (hover for the difference). "
+        f"Not physical (R or T < 0): cases {_cases(m['invalid'])}.")
+    header = ["case", "heel (cm)", "metatarsals", "α (deg per W L)", "β (deg)"]
+    header += [f"{c} printed / computed" for c in ("T1", "T2", "T3", "T4", "T5", "M")]
+    header += ["max |Δ|", "not physical"]
+    rows = []
+    for t in r["table1"]:
+        alpha = t["alpha_deg"]
+        row = [str(t["case"]), f"{t['heel_height_cm']:g}", t["metatarsals"],
+               f"{alpha:g}" if isinstance(alpha, (int, float)) else "per joint",
+               f"{t['beta_deg']:g}"]
+        for calc, pub, d in zip(t["computed"], t["published"], t["difference"], strict=True):
+            row.append((f"{pub:.3f} / {calc:.5f}", diff_class(d), f"difference {d:+.2e}"))
+        big = max(abs(d) for d in t["difference"])
+        row += [(f"{big:.5f}", diff_class(big), None),
+                (", ".join(t["invalid"]), "bad", None) if t["invalid"] else ""]
+        rows.append(row)
+    w.table(header, rows, ident="table1")
+    ro = r["rounding"]
+    w.h(3, "Rounding analysis", "rounding")
+    w.p(f"Rounded to three decimals, {ro['identical']} of the {ro['total']} printed numbers "
+        f"(28 × 5 T and 28 M) come out identical. The other {len(ro['misses'])} differ by "
+        f"one unit in the last digit, each within {ro['max_past_boundary']:.5f} of the "
+        "rounding boundary (printed ± 0.0005):")
+    w.table(["case", "column", "printed", "computed", "past the boundary by"],
+            [[str(x["case"]), x["column"], f"{x['published']:.3f}", _f(x["computed"], 5),
+              f"{x['past_boundary']:.5f}"] for x in ro["misses"]])
+
+    mats = r["matrices"]
+    w.h(2, "3. The case-1 and case-2 matrices against print", "matrices")
+    c2 = mats["case2"]
+    w.p(f"Case 2 (rigid metatarsals, α = 1 deg per W L: the joints alone): "
+        f"{100 - c2['entries_differing_at_4_decimals']} of 100 entries equal the printed ones "
+        f"at 4 decimals; max |difference| before rounding: "
+        + ", ".join(f"{k} {c2['max_abs_difference'][k]:.1e}" for k in "ABCD")
+        + ". Work-conjugate symmetry of the computed matrices: "
+        + ", ".join(f"max |{k}| = {val:.1e}" for k, val in mats["case2_symmetry"].items())
+        + ".")
+    for k in "ABCD":
+        comp, pr = c2["computed"][k], c2["printed"][k]
+        rows = []
+        for i in range(5):
+            row = [f"{k} row {i + 1}"]
+            row += [(f"{comp[i][j]:.4f}",
+                     "d3" if round(comp[i][j], 4) != round(pr[i][j], 4) else "d0", None)
+                    for j in range(5)]
+            row += [f"{pr[i][j]:.4f}" for j in range(5)]
+            rows.append(row)
+        w.table([f"case 2, {k}"] + [f"computed {j + 1}" for j in range(5)]
+                + [f"printed {j + 1}" for j in range(5)], rows, left=1)
+    c1 = mats["case1"]
+    w.p("Case 1 (flexible metatarsals, rigid joints): diagonal matrices. The printed "
+        "diagonals are the data of the 'printed' bone model (they reproduce Table 1); "
+        "'section' is the quadrature of eqs. (6)-(8) over the printed section data.")
+    rows = []
+    for k in "ABCD":
+        rows.append([f"{k} printed"] + [f"{x:.5f}" for x in c1["printed_diagonal"][k]])
+        rows.append([f"{k} section"] + [f"{x:.5f}" for x in c1["section_diagonal"][k]])
+        rows.append([f"{k} section / printed"]
+                    + [(f"{x:.3f}", ratio_class(x), None) for x in
+                       c1["section_over_printed"][k]])
+    w.table(["case 1 diagonal"] + [f"ray {j + 1}" for j in range(5)], rows, left=1)
+
+    w.h(2, "4. Figures 7-11, computed", "figures")
+    for n, b64 in r["figures"].items():
+        w.img(b64, f"Fig. {n}: load fraction on each metatarsal head, computed by footqp")
+
+    c = r["case24"]
+    w.h(2, "5. Case 24 before and after", "case24")
+    b, k = c["bilateral"], c["contact"]
+    w.p("The paper: 'The small negative value for R5 in case 24 indicates that this solution "
+        "is not valid'. The contact solution (R ≥ 0, T ≥ 0) is the one it asks for.")
+    w.table(["", "R1", "R2", "R3", "R4", "R5", "M"], [
+        ["paper (bilateral, eq. 21)", *[(_f(x), "bad" if x < 0 else None, None) for x in b["R"]],
+         _f(b["M"])],
+        [f"footqp contact ({c['solver']})", *[_f(x) for x in k["R"]], _f(k["M"])],
+    ], left=1)
+    res = c["residuals"]
+    w.p(("Head " if len(c["lifted"]) == 1 else "Heads ") + f"{_cases(c['lifted'])} "
+        + ("lifts" if len(c["lifted"]) == 1 else "lift") + " off the floor by "
+        + ", ".join(f"{g:.4f} cm" for g in c["gap_cm"])
+        + f"; T = {_vec(k['T'])}; KKT residuals: "
+        + ", ".join(f"{name} {res[name]:.1e}" for name in ("primal", "dual", "complementarity")
+                    if name in res) + " (non-dimensional).")
+    w.items([f"case {s['case']}: band(s) {_cases(s['slack_bands'])} go slack ("
+             + ", ".join(f"{x:.4f} cm" for x in s["slack_cm"])
+             + f"); the R_j change by at most {s['max_R_change']:.4f}"
+             for s in c["slack_cases"]])
+    w.img(c["picture"], "Case 24: contact solution (left) and the paper's bilateral one "
+          "(right, R5 < 0 drawn as a red pull)")
+
+    d = r["discrepancies"]
+    w.h(2, "6. The paper's discrepancies, with their evidence", "discrepancies")
+    s = d["section"]
+    st = s["section_table1"]
+    w.h(3, "6.1 The printed case-1 diagonals cannot be rebuilt from the printed section data")
+    w.p("Ratio of the quadrature of eqs. (6)-(8) over the printed section data to the "
+        "printed case-1 diagonals:")
+    w.table(["", *[f"ray {j + 1}" for j in range(5)]],
+            [[f"{k.lower()}* (section / printed)",
+              *[(f"{x:.3f}", ratio_class(x), None) for x in s["ratios"][k]]]
+             for k in "BCA"], left=1)
+    w.p(f"B agrees within {100 * max(abs(x - 1) for x in s['ratios']['B']):.1f} %; C is off by "
+        f"factors {min(s['ratios']['C']):.2f} to {max(s['ratios']['C']):.2f}; A has the "
+        + ("opposite sign (section a* > 0, printed A < 0)"
+           if s["section_A_positive"] and s["printed_A_negative"] else "same sign")
+        + f". With the section model Table 1 moves by up to max |ΔT| = {st['dT']:.3f} "
+        f"(case {st['dT_case']}) and max |ΔM| = {st['dM']:.3f} (case {st['dM_case']}); "
+        f"not physical then: cases {_cases(st['invalid'])}.")
+    k = d["kinematics"]
+    w.h(3, "6.2 Heel-up kinematics")
+    w.p(f"Table 1 is reproduced without the R_j sin θ_j term of eq. (5) and the −u_j sin θ_j "
+        f"term of eq. (3) ('paper' kinematics). With the terms as printed ('exact'), the "
+        f"heel-down cases change by {k['heel_down_change']:.1e}; the heel-up cases move by up "
+        f"to {k['heel_up_change']:.3f}, away from Table 1 by up to max |ΔT| = "
+        f"{k['exact_dT']:.3f} (case {k['exact_dT_case']}) and max |ΔM| = {k['exact_dM']:.3f} "
+        f"(case {k['exact_dM_case']}); the load fractions change by up to "
+        f"{k['max_R_change']:.2f}. Not physical: cases {_cases(k['paper_invalid'])} (paper), "
+        f"{_cases(k['exact_invalid'])} (exact).")
+    w.h(3, "6.3 Parameters the paper does not state (inferred)")
+    w.p("Each inferred value beside the alternatives, by how far Table 1 then is from print:")
+    w.table(["parameter", "choice", "max |ΔT|", "case", "max |ΔM|", "case", "not physical"],
+            [[x["field"], (x["choice"], "d0" if x["used"] else None, None),
+              (f"{x['dT']:.4f}", diff_class(x["dT"]), None), str(x["dT_case"]),
+              (f"{x['dM']:.4f}", diff_class(x["dM"]), None), str(x["dM_case"]),
+              _cases(x["invalid"])] for x in d["inferred"]], left=2)
+    w.h(3, "6.4 OCR fixes of Table 1")
+    w.table(["case", "column", "OCR text", "value used", "computed"],
+            [[str(x["case"]), x["column"], x["ocr"], f"{x['used']:.3f}",
+              _diff_cell(x["computed"], x["computed"] - x["used"])] for x in d["ocr"]])
+    do = s["dout"]
+    w.h(3, "6.5 D_out, row 3, ray 2 is printed 1.39 and kept")
+    w.p(f"Its wall is {do['wall_mm']:.2f} mm; every other wall is "
+        + ", ".join(f"{x:g}" for x in do["other_walls_mm"]) + " mm. Setting it to 1.37 "
+        f"changes ray 2's section/printed ratios (a*, b*, c*) from "
+        f"{_vec(do['ratio_ray2_printed'], 3)} to {_vec(do['ratio_ray2_137'], 3)}; Table 1 "
+        f"computed with the printed diagonals changes by {do['table1_change_printed_model']:.1e}.")
+
+    w.h(2, "7. The exact-kinematics cases", "exact")
+    w.p("All 28 cases with the sin θ_j terms of eqs. (3) and (5) kept; for the cases whose "
+        "bilateral solution is not physical, the contact solution.")
+    w.table(["case", "load case", "max |ΔT| vs Table 1", "|ΔM|", "bilateral R1..R5",
+             "not physical", "contact R1..R5", "lifted", "slack"],
+            [[str(x["case"]), x["inputs"], (f"{x['dT']:.4f}", diff_class(x["dT"]), None),
+              (f"{x['dM']:.4f}", diff_class(x["dM"]), None), _vec(x["R"], 3),
+              (", ".join(x["invalid"]), "bad", None) if x["invalid"] else "",
+              _vec(x["contact_R"], 3) if not x["valid"] and x["contact_R"] else "",
+              _cases(x["lifted"]) if x["lifted"] else "", _cases(x["slack"]) if x["slack"]
+              else ""] for x in r["exact_cases"]], ident="exact", left=2)
+
+    sv = r["solvers"]
+    w.h(2, "8. Solvers", "solvers")
+    w.p(f"Source: {sv['source']}.")
+    w.table(list(sv["columns"]), sv["rows"], ident="solvers", left=1)
+
+
+def render_html(report: dict[str, Any]) -> str:
+    """The report as one self-contained HTML page (figures embedded)."""
+    w = _Html(report["title"])
+    _content(w, report)
+    return w.text()
+
+
+def render_markdown(report: dict[str, Any]) -> str:
+    """The report as Markdown (figures embedded as ``data:`` URIs)."""
+    w = _Markdown(report["title"])
+    _content(w, report)
+    return w.text()

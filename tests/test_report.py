@@ -1,0 +1,209 @@
+"""The reproducibility report: it parses, holds what it promises, and renders in a browser."""
+
+from __future__ import annotations
+
+import base64
+import io
+import shutil
+import subprocess
+from html.parser import HTMLParser
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from footqp.cli import main
+from footqp.report import build_report, write_report
+from footqp.report_render import diff_class, render_html, render_markdown
+from footqp.reproduce import reproduce_paper
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def report():
+    return build_report("salathe1986", solvers=("active-set", "lemke"))
+
+
+@pytest.fixture(scope="module")
+def html_text(report):
+    return render_html(report)
+
+
+class _Page(HTMLParser):
+    """Tables (by id: rows of (text, class)), images and the section ids of a page."""
+
+    def __init__(self):
+        super().__init__()
+        self.tables: dict[str, list[list[tuple[str, str]]]] = {}
+        self.images: list[dict[str, str]] = []
+        self.ids: list[str] = []
+        self._table = None
+        self._in_body = False
+        self._cell = None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if "id" in a:
+            self.ids.append(a["id"])
+        if tag == "table":
+            self._table = a.get("id", f"table{len(self.tables)}")
+            self.tables[self._table] = []
+        elif tag == "tbody":
+            self._in_body = True
+        elif tag == "tr" and self._in_body:
+            self.tables[self._table].append([])
+        elif tag == "td" and self._in_body:
+            self._cell = [a.get("class", ""), ""]
+        elif tag == "img":
+            self.images.append(a)
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell[1] += data
+
+    def handle_endtag(self, tag):
+        if tag == "td" and self._cell is not None:
+            self.tables[self._table][-1].append((self._cell[1], self._cell[0]))
+            self._cell = None
+        elif tag == "tbody":
+            self._in_body = False
+
+
+def _decode_png(src: str) -> np.ndarray:
+    import matplotlib.image as mpimg
+
+    prefix = "data:image/png;base64,"
+    assert src.startswith(prefix)
+    data = base64.b64decode(src[len(prefix):], validate=True)
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return mpimg.imread(io.BytesIO(data), format="png")
+
+
+def test_html_parses_with_table1_rows_figures_and_sections(html_text):
+    page = _Page()
+    page.feed(html_text)
+    page.close()
+    rows = page.tables["table1"]
+    assert len(rows) == 28
+    # every Table-1 cell is the printed value beside the one computed now, coloured by size
+    fresh = reproduce_paper()
+    for row, case in zip(rows, fresh["cases"], strict=True):
+        assert row[0][0] == str(case["case"])
+        pub = [*case["published"]["T"], case["published"]["M"]]
+        calc = [*case["bilateral"]["T"], case["bilateral"]["M"]]
+        cells = row[5:11]
+        for (text, cls), p, c in zip(cells, pub, calc, strict=True):
+            assert text == f"{p:.3f} / {c:.5f}"
+            assert cls == diff_class(c - p)
+    assert any("d1" == cls for row in rows for _, cls in row)  # the one-unit roundings
+    # 5 paper figures and the foot of case 24, every one a PNG that decodes
+    assert len(page.images) == 6
+    for img in page.images:
+        pixels = _decode_png(img["src"])
+        assert pixels.shape[0] > 100 and pixels.shape[1] > 100
+        assert pixels[..., :3].std() > 0.05  # not a blank image
+    for ident in ("versions", "table1", "rounding", "matrices", "figures", "case24",
+                  "discrepancies", "exact", "solvers"):
+        assert ident in page.ids
+    assert len(page.tables["exact"]) == 28
+    assert [r[0][0] for r in page.tables["solvers"]] == ["active-set", "lemke"]
+    assert all(r[2][0] == "28" for r in page.tables["solvers"])  # certified on every case
+
+
+def test_report_numbers_are_the_computed_ones(report):
+    fresh = reproduce_paper()
+    s = fresh["summary"]
+    assert report["table1_max"]["dT"] == s["max_abs_dT"]
+    assert report["table1_max"]["invalid"] == [1, 3, 24]
+    ro = report["rounding"]
+    same = sum(round(c, 3) == round(p, 3)
+               for case in fresh["cases"]
+               for c, p in zip([*case["bilateral"]["T"], case["bilateral"]["M"]],
+                               [*case["published"]["T"], case["published"]["M"]],
+                               strict=True))
+    assert ro["identical"] == same and ro["total"] == 168
+    assert len(ro["misses"]) == 168 - same
+    assert all(0 <= m["past_boundary"] <= ro["max_past_boundary"] for m in ro["misses"])
+    c24 = report["case24"]
+    assert c24["lifted"] == [5] and c24["contact"]["R"][4] == 0.0
+    assert c24["bilateral"]["R"][4] < 0
+    k = report["discrepancies"]["kinematics"]
+    assert k["heel_down_change"] == 0.0 and k["heel_up_change"] > 0.01
+    assert set(k["paper_invalid"]) < set(k["exact_invalid"])
+    inferred = report["discrepancies"]["inferred"]
+    used = {x["field"]: x["dT"] for x in inferred if x["used"]}
+    for x in inferred:  # each inferred value fits Table 1 better than its alternatives
+        if not x["used"]:
+            assert x["dT"] > 10 * used[x["field"]]
+    sec = report["discrepancies"]["section"]
+    assert sec["section_A_positive"] and sec["printed_A_negative"]
+    assert sec["dout"]["table1_change_printed_model"] == 0.0
+
+
+def test_markdown_has_the_same_content(report):
+    md = render_markdown(report)
+    section = md.split("## 2. Table 1")[1].split("### Rounding")[0]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
+    assert len(rows) == 28
+    assert md.count("](data:image/png;base64,") == 6
+    assert "## 6. The paper's discrepancies, with their evidence" in md
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (.ci/run installs it)")
+def test_report_renders_in_headless_chromium(tmp_path, html_text):
+    import matplotlib.image as mpimg
+
+    page = tmp_path / "report.html"
+    page.write_text(html_text, encoding="utf-8")
+    shot = tmp_path / "shot.png"
+    base = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+            "--disable-dev-shm-usage"]
+    subprocess.run([*base, f"--screenshot={shot}", "--window-size=1280,2400",
+                    page.as_uri()], check=True, capture_output=True, timeout=120)
+    pixels = mpimg.imread(shot)[..., :3]
+    assert pixels.shape[:2] == (2400, 1280)
+    ink = (pixels < 0.9).any(axis=-1).mean()  # share of pixels that are not white
+    assert 0.02 < ink < 0.9
+    assert len(np.unique((pixels * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 50
+    dom = subprocess.run([*base, "--dump-dom", page.as_uri()],  # the DOM after 'load'
+
+                         check=True, capture_output=True, timeout=120, text=True).stdout
+    assert 'data-images="6"' in dom and 'data-broken-images="0"' in dom
+    assert dom.count('data-decoded="yes"') == 6 and 'data-decoded="no"' not in dom
+
+
+def test_cli_report(tmp_path, capsys, monkeypatch, report):
+    import footqp.report as rep
+
+    monkeypatch.setattr(rep, "build_report", lambda *a, **k: report)  # built once above
+    out = tmp_path / "r" / "report.html"
+    assert main(["report", str(out)]) == 0
+    assert out.read_text(encoding="utf-8") == render_html(report)
+    assert f"wrote {out}" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "report.md")]) == 0
+    assert (tmp_path / "report.md").read_text(encoding="utf-8") == render_markdown(report)
+    capsys.readouterr()
+    assert main(["report", str(tmp_path / "report.pdf")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("footqp: error:") and ".html or .md" in err
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_bench_csv(tmp_path):
+    from footqp.report import _bench_rows
+
+    path = tmp_path / "s.csv"
+    path.write_text("set,solver,accuracy,scale,polish,n,success_rate,runtime_median_us,"
+                    "max_err_x\npaper,clarabel,default,yes,yes,56,1,314,0\n")
+    data = _bench_rows(path)
+    assert data["rows"] == [["paper", "clarabel", "default", "yes", "yes", "56", "1", "314",
+                             "0"]]
+    bad = tmp_path / "b.csv"
+    bad.write_text("a,b\n1,2\n")
+    code = main(["report", str(tmp_path / "x.html"), "--bench", str(bad)])
+    assert code == 2
+    assert not (tmp_path / "x.html").exists()
+    with pytest.raises(ValueError, match="not a solver benchmark CSV"):
+        write_report(tmp_path / "y.html", bench=bad)
