@@ -415,10 +415,17 @@ def test_readme_bash_lines_are_commands():
     parser = build_parser()
     lines = [ln for ln in _bash_lines() if ln.startswith("footqp ")]
     assert len(lines) >= 8
+    written: set[str] = set()  # files an earlier line writes (`> my_foot.toml`)
     for line in lines:
         argv = shlex.split(line, comments=True)[1:]
         if ">" in argv:  # drop a redirection
+            written.add(argv[argv.index(">") + 1])
             argv = argv[:argv.index(">")]
+        for flag in ("--cases", "--params"):
+            if flag in argv:
+                name = argv[argv.index(flag) + 1]
+                assert (name in written or (ROOT / name).exists()
+                        or name in footqp.parameters.available_parameter_sets()), line
         assert not any(a.startswith("[") for a in argv), line
         try:
             from footqp.cli import _join_negative_values
