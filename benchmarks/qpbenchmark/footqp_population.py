@@ -1,0 +1,27 @@
+"""footqp's ``population`` test set for qpbenchmark.
+
+    qpbenchmark benchmarks/qpbenchmark/footqp_population.py run
+
+See ``_footqp_testset.py`` (size, seed and problems through FOOTQP_QPBENCHMARK_N,
+FOOTQP_QPBENCHMARK_SEED, FOOTQP_QPBENCHMARK_PROBLEMS; results by default in
+``benchmarks/results/qpbenchmark/``).
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _footqp_testset import FootqpTestSet
+
+
+class FootqpPopulation(FootqpTestSet):
+    """footqp's ``population`` set."""
+
+    footqp_set = "population"
+
+
+if __name__ == "__main__":
+    from qpbenchmark.benchmark import main
+
+    main(test_set_path=__file__)
