@@ -84,7 +84,7 @@ def _register_sweep(sub) -> None:
         p.add_argument(flag, metavar="SPEC", help=help_)
     _add_params(p)
     p.add_argument("--out", metavar="FILE", help="output .csv, .parquet or .pq, written "
-                   "atomically (default: CSV on stdout)")
+                   "atomically; - for stdout (default: CSV on stdout)")
     p.add_argument("--format", choices=("csv", "parquet"), help="output format (default: "
                    "from the suffix of --out; CSV on stdout)")
     p.add_argument("--chunk-size", type=int, default=8192, metavar="N",
@@ -138,6 +138,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from ..sweep import SweepError, grid_table, read_cases_table, run_sweep
 
     params = load_parameters(args.params)
+    if args.out == "-":
+        args.out = None  # stdout
     columns_given = {column: getattr(args, column) for _flag, column, _ in _GRID_FLAGS}
     inputs = []
     if os.path.isfile(args.params):

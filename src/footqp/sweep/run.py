@@ -115,19 +115,44 @@ def _blocks(source: Source, chunk: int):
 
 
 class _Signals:
-    """SIGTERM raises like SIGINT while a sweep runs; both ignored during cleanup."""
+    """SIGTERM (and SIGINT, unless the program handles it itself) stop a sweep cleanly.
+
+    The handlers raise :class:`_Signalled` between blocks; a signal that comes
+    while a block is being written (:meth:`held`) is kept and raised once the block
+    is complete, so the file always ends with whole blocks and the writer's row
+    count is exact.  Installed in the main thread only; restored on exit.
+    """
 
     def __init__(self):
         self.active = threading.current_thread() is threading.main_thread()
         self._saved: dict[int, object] = {}
+        self._holding = 0
+        self._pending: int | None = None
 
-    def _raise(self, signum, _frame):
+    def _handle(self, signum, _frame):
+        if self._holding:
+            self._pending = signum
+            return
         raise _Signalled(signum)
 
     def __enter__(self):
         if self.active:
-            self._saved[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._raise)
+            self._saved[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._handle)
+            if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+                self._saved[signal.SIGINT] = signal.signal(signal.SIGINT, self._handle)
         return self
+
+    @contextlib.contextmanager
+    def held(self):
+        """Keep signals until the block inside is done, then raise the first one."""
+        self._holding += 1
+        try:
+            yield
+        finally:
+            self._holding -= 1
+        if not self._holding and self._pending is not None:
+            signum, self._pending = self._pending, None
+            raise _Signalled(signum)
 
     def quiet(self) -> None:
         """Ignore SIGINT and SIGTERM (while the partial file is being finished)."""
@@ -292,7 +317,8 @@ def run_sweep(
                 res, n_ok, err, counts = result
                 cols = {k: v[:n_ok] for k, v in block.items()}
                 cols.update(res)
-                writer.write(cols)
+                with sig.held():  # a signal now lands after the whole block
+                    writer.write(cols)
                 for k, c in counts.items():
                     groups[k] = groups.get(k, 0) + c
                 if n_ok:

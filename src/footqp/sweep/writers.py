@@ -155,7 +155,12 @@ class TableWriter:
 
     # ------------------------------------------------------------------ write
     def write(self, columns: Mapping[str, np.ndarray]) -> None:
-        """Append rows (every column of :attr:`names`, equal lengths)."""
+        """Append rows (every column of :attr:`names`, equal lengths).
+
+        SIGINT and SIGTERM are held back while a block is written, so an
+        interruption lands between blocks: the file always ends with a whole block
+        and :attr:`rows` counts exactly the rows in it.
+        """
         if self._done:
             raise SweepError("the table writer is closed")
         m = len(columns[self.names[0]]) if self.names else 0
