@@ -55,7 +55,7 @@ def test_defaults_are_the_papers():
 # -------------------------------------------------------------------- Table 1
 @pytest.mark.parametrize("number", CASE_NUMBERS)
 def test_table1(foot_params, number):
-    """Every T_j and M of Table 1 within 1e-3 (the printed 3 decimals, NOTES 4 OCR fixes)."""
+    """Every T_j and M of Table 1 within 1e-3 (3 printed decimals; OCR: docs/model.md §7.4)."""
     _, sol = _solve(foot_params, paper_case(number))
     printed = published_table1()[number - 1]
     got = np.append(sol.T, sol.M)

@@ -194,7 +194,7 @@ def test_reproduce_section_model_changes_case1_matrices(capsys):
     data = _reproduce_json(capsys, "--metatarsal-model", "section")
     _check_layout(data)
     A = data["matrices"]["case1"]["A"]
-    assert all(A[j][j] > 0 for j in range(5))  # physical sign a* > 0 (NOTES 2)
+    assert all(A[j][j] > 0 for j in range(5))  # physical sign a* > 0 (docs/model.md §7.1)
 
 
 def test_reproduce_plots(capsys, tmp_path):

@@ -280,7 +280,7 @@ def test_section_model_signs_and_printed_B(foot_params):
     assert np.all(b < 0) and np.all(c > 0)
     np.testing.assert_array_equal(d, -a)
     printed_B = np.diag(published_matrices(1)["B"])
-    # NOTES 2: B from the section data is within ~5 % of the printed case-1 B; tol 6 %
+    # docs/model.md §7.1: B from the section data is within ~5 % of the printed case-1 B; tol 6 %
     np.testing.assert_allclose(b, printed_B, rtol=0.06, err_msg="section B vs printed, 6 %")
     # ... while the printed A has the opposite sign (documented discrepancy)
     assert np.all(np.diag(published_matrices(1)["A"]) < 0)

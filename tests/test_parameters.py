@@ -67,7 +67,7 @@ def test_load_by_path(tmp_path, foot_params):
 
 
 def test_inferred_aponeurosis_length_rule(foot_params):
-    # l_pj = x_0j - x_R (NOTES: inferred rule); exact to rounding, 1e-12 cm
+    # l_pj = x_0j - x_R (docs/model.md §8: inferred rule); exact to rounding, 1e-12 cm
     np.testing.assert_allclose(
         foot_params.aponeurosis_lengths_cm,
         np.array(PRINTED_HEAD_X) + 3.18,

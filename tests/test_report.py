@@ -207,3 +207,30 @@ def test_bench_csv(tmp_path):
     assert not (tmp_path / "x.html").exists()
     with pytest.raises(ValueError, match="not a solver benchmark CSV"):
         write_report(tmp_path / "y.html", bench=bad)
+
+
+def test_docs_model_citations_resolve_and_quoted_numbers_hold(report):
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    doc = (root / "docs" / "model.md").read_text(encoding="utf-8")
+    sections = set(re.findall(r"^#{2,3} (\d+(?:\.\d+)?)\.? ", doc, flags=re.M))
+    cited = set()
+    for path in [*(root / "src").rglob("*.py"), *(root / "src").rglob("*.toml"),
+                 *(root / "tests").glob("*.py"), root / "README.md"]:
+        text = path.read_text(encoding="utf-8")
+        if path.name != "test_report.py":
+            assert not re.search(r"NOTES \d|NOTES[:)]", text), path  # no file of that name
+        cited |= set(re.findall(r"docs/model\.md §(\d+(?:\.\d+)?)", text))
+    assert cited and cited <= sections, cited - sections
+    # the ratio table of section 7.1 is the one computed now
+    ratios = report["discrepancies"]["section"]["ratios"]
+    for key, name in (("B", "b*"), ("C", "c*"), ("A", "a*")):
+        line = next(ln for ln in doc.splitlines() if ln.startswith(f"| {name} (section"))
+        quoted = [float(x.replace("−", "-")) for x in line.strip("|").split("|")[1:]]
+        np.testing.assert_allclose(quoted, np.round(ratios[key], 3), atol=1e-12)
+    inferred = {x["choice"]: x["dT"] for x in report["discrepancies"]["inferred"]}
+    assert round(inferred["l_pj = x_0j - x_R + δx_j"], 2) == 0.06
+    assert round(inferred["tan θ_j = h / (x_0j - x_R)"], 2) == 0.09
+    assert inferred["E_p = 2.5e3 N/cm²"] >= 0.5 and inferred["E_p = 2.5e5 N/cm²"] >= 0.5

@@ -119,7 +119,7 @@ def _published() -> dict:
 
 
 def published_table1() -> np.ndarray:
-    """Table 1 as printed (OCR fixes of NOTES 4): 28 x 6, columns ``T_1..T_5, M``."""
+    """Table 1 as printed (OCR fixes of docs/model.md §7.4): 28 x 6, columns ``T_1..T_5, M``."""
     out = np.array(_published()["table1"]["rows"], dtype=float)
     out.setflags(write=False)
     return out

@@ -10,7 +10,7 @@ with ``V_j`` along ``+y_j`` and ``U_j`` along ``-x_j`` (eq. 5).  ``A = a + a*`` 
 
 In work-conjugate form, ``[v; -u] = G [V; U]`` with ``G = [[C, D], [-A, -B]]``;
 Maxwell-Betti reciprocity makes ``G`` symmetric positive semidefinite, i.e.
-``D = -A^T``, ``B = B^T``, ``C = C^T`` (NOTES 1).  All matrices here are
+``D = -A^T``, ``B = B^T``, ``C = C^T`` (docs/model.md §4).  All matrices here are
 non-dimensional (units of ``L / W``).
 """
 
@@ -222,7 +222,7 @@ def section_metatarsal_compliance(
         d* = -a*
 
     This is the physical sign (``a* > 0``): the paper's printed case-1 ``A`` is
-    negative (see :func:`printed_metatarsal_compliance` and NOTES 2).
+    negative (see :func:`printed_metatarsal_compliance` and docs/model.md §7.1).
     """
     if not isinstance(n_points, (int, np.integer)) or n_points < 1:
         raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
@@ -249,7 +249,7 @@ def section_metatarsal_compliance(
 
 
 def printed_metatarsal_compliance(params: FootParameters) -> Compliance:
-    """The paper's printed case-1 diagonals (p. 996), signs as printed (NOTES 2).
+    """The paper's printed case-1 diagonals (p. 996), signs as printed (docs/model.md §7.1).
 
     Raises
     ------

@@ -9,7 +9,7 @@ signs of ``R`` and ``T``.
 
 **Contact QP (minimum complementary energy).**  In work-conjugate form the
 rays' flexibility ``G = [[C, D], [-A, -B]]`` is symmetric positive semidefinite
-(NOTES 1); with ``[V; U] = P f`` (eq. 5),
+(docs/model.md §4); with ``[V; U] = P f`` (eq. 5),
 
 .. math::
 

@@ -40,7 +40,7 @@ class LoadCase:
     ----------
     heel_height_cm
         ``h``: 0 puts the heel down; ``h > 0`` raises it, tilting ray ``j`` by
-        ``theta_j`` with ``sin(theta_j) = h / (x_0j - x_R)`` (inferred rule, NOTES).
+        ``theta_j`` with ``sin(theta_j) = h / (x_0j - x_R)`` (inferred rule, docs/model.md §8).
     heel_load
         ``R_0``, the fraction of ``W`` carried by the heel (eq. 1); heel down only,
         in ``[0, 1)``.  With the heel down and no ``moment``, defaults to 0 (as in

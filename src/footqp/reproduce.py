@@ -6,7 +6,7 @@ lists, floats, bools): per case the computed ``R``, ``T``, ``M``, the published
 ``T``, ``M``, their differences and whether the solution is physical
 (``R, T >= 0``); and the compliance matrices ``A, B, C, D`` of cases 1 and 2
 beside the printed ones, with the section-data (quadrature) diagonals of
-case 1 (NOTES 2: they differ from the printed ones).
+case 1 (docs/model.md §7.1: they differ from the printed ones).
 
 :func:`format_comparison` turns that into a text table, :func:`results_to_json`
 into the stable JSON layout ``{"cases": [...], "matrices": {...}}``.
@@ -403,7 +403,7 @@ def format_matrices(results: Mapping[str, Any]) -> str:
         if diagonal and "section_diagonal" in entry:
             lines += [
                 "  diagonal matrices; 'section' is the quadrature of eqs. 6-8 over the "
-                "printed section data (NOTES 2)",
+                "printed section data (docs/model.md §7.1)",
                 "              " + "".join(f"{'ray ' + str(j + 1):>10s}" for j in range(N_RAYS)),
             ]
             for k in _MATS:
