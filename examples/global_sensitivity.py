@@ -109,8 +109,9 @@ def main(argv=None) -> int:
     W = params.total_load_N
     print(f"Sobol indices of the head loads: {out['rows']} certified solves "
           f"(solve_many over {out['feet']} feet), n = {args.n}")
-    print("first-order S1 (total ST) per input; rows: heads")
+    print("first-order S1 (total ST): one row per input, one column per head")
     width = max(len(s) for s in names)
+    print("  " + " " * width + "".join(f" {'R' + str(j + 1):^12}" for j in range(5)))
     for i, name in enumerate(names):
         cells = " ".join(f"{out['S1'][j, i]:5.2f} ({out['ST'][j, i]:4.2f})" for j in range(5))
         print(f"  {name:<{width}} {cells}")
