@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import zlib
 
 import numpy as np
 import pytest
@@ -125,7 +126,7 @@ def _random_case(rng, mode, kinematics, model):
 @pytest.mark.parametrize("model", ["printed", "section"])
 @pytest.mark.parametrize("mode", ["share", "moment", "heel_up"])
 def test_jacobian_matches_central_differences(kinematics, model, mode):
-    rng = np.random.default_rng(abs(hash((kinematics, model, mode))) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{kinematics}-{model}-{mode}".encode()))
     names = ["beta_deg", "alpha_deg", "joint_alpha_deg:talonavicular",
              "joint_alpha_deg:metatarsal_base_5", "floor_offset_cm:1", "floor_offset_cm:3",
              {"share": "heel_load", "moment": "moment", "heel_up": "heel_height_cm"}[mode],

@@ -60,12 +60,11 @@ def _joint_units(v, params: FootParameters, L) -> np.ndarray:
     units = np.zeros((len(table), 4, N_RAYS, N_RAYS), dtype=dtype)
     for n, (rays, xn, yn) in enumerate(table):
         idx = np.asarray(rays)
-        ix = np.ix_(idx, idx)
+        i, j = idx[:, None], idx[None, :]
         lever_y = x0[idx] - xn
-        units[n, 0][ix] = np.outer(yn, lever_y)
-        units[n, 1][ix] = -np.outer(yn, yn)
-        units[n, 2][ix] = np.outer(lever_y, lever_y)
-        units[n, 3][ix] = -np.outer(lever_y, yn)
+        units[n, :, i, j] = np.stack([yn[:, None] * lever_y, -yn[:, None] * yn,
+                                      lever_y[:, None] * lever_y, -lever_y[:, None] * yn],
+                                     axis=-1)
     return units
 
 
@@ -120,8 +119,9 @@ def _section_bones(v, n_points: int, W, L) -> np.ndarray:
 
 
 def foot_level(v: dict, params: FootParameters, metatarsals: str, metatarsal_model: str,
-               n_points: int) -> dict:
-    """The case-independent terms from the (possibly complex) numeric values ``v``."""
+               n_points: int, *, units: np.ndarray | None = None) -> dict:
+    """The case-independent terms from the (possibly complex) numeric values ``v``
+    (``units``: the joint terms, when already known for these ``v``)."""
     W, L = v["total_load_N"], v["foot_length_cm"]
     span = v["head_x_cm"] - v["heel_x_cm"]
     lp = v.get("aponeurosis_length_cm", span)
@@ -136,7 +136,7 @@ def foot_level(v: dict, params: FootParameters, metatarsals: str, metatarsal_mod
         "L": L, "x0": v["head_x_cm"] / L, "yv": v["talus_load_y_cm"] / L,
         "xR": v["heel_x_cm"] / L, "z": v["head_z_cm"] / L, "span": span,
         "k": k, "windlass": k * v["windlass_lever_cm"] / L,
-        "units": _joint_units(v, params, L), "bone": bone,
+        "units": _joint_units(v, params, L) if units is None else units, "bone": bone,
     }
 
 

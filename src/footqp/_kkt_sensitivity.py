@@ -103,7 +103,7 @@ def _complex_step(rows: _Rows, inp: _Input) -> _Deriv:
         if rows.foot is None:  # the foot's own terms are real: only the rows are stepped
             v = {k: val.real for k, val in cx.numeric_values(p).items()}
             rows.foot = cx.foot_level(v, p, rows.metatarsals, rows.metatarsal_model,
-                                      rows.n_points)
+                                      rows.n_points, units=_units(rows))
         F = rows.foot
     else:
         v = cx.numeric_values(p)
