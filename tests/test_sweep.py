@@ -517,21 +517,27 @@ def test_csv_to_stdout_and_forced_progress(capsys, foot_params):
 
 
 # ------------------------------------------------------------------ dask
-def test_local_cluster_gives_the_same_bytes(tmp_path, foot_params):
+def test_dask_cluster_gives_the_same_bytes(tmp_path, foot_params):
     pytest.importorskip("dask")
-    pytest.importorskip("distributed")
+    distributed = pytest.importorskip("distributed")
     cols = _mixed_table(2000, seed=2)
     run_sweep(foot_params, cols, out=tmp_path / "local.csv", chunk_size=256)
-    summary = run_sweep(foot_params, cols, out=tmp_path / "dask.csv", chunk_size=256,
-                        workers=2)
-    assert summary.workers == 2 and summary.rows == 2000
-    assert (tmp_path / "dask.csv").read_bytes() == (tmp_path / "local.csv").read_bytes()
-    # a bad row: the same error and the same rows before it as locally
     bad = _bad(cols, beta_deg=(1234, np.inf))
-    for name, kw in (("bad-local.csv", {}), ("bad-dask.csv", {"workers": 2})):
+    with pytest.raises(LoadCaseError, match=r"'beta_deg'.*data row 1235"):
+        run_sweep(foot_params, bad, out=tmp_path / "bad-local.csv", chunk_size=256)
+    # one cluster for both runs (starting one costs seconds), reached through --scheduler
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        summary = run_sweep(foot_params, cols, out=tmp_path / "dask.csv", chunk_size=256,
+                            scheduler=address)
+        assert summary.workers == 2 and summary.rows == 2000
+        assert (tmp_path / "dask.csv").read_bytes() == (tmp_path / "local.csv").read_bytes()
+        # a bad row: the same error and the same rows before it as locally
         with pytest.raises(LoadCaseError, match=r"'beta_deg'.*data row 1235"):
-            run_sweep(foot_params, bad, out=tmp_path / name, chunk_size=256, **kw)
-        assert not (tmp_path / name).exists()
+            run_sweep(foot_params, bad, out=tmp_path / "bad-dask.csv", chunk_size=256,
+                      scheduler=address)
+    assert not (tmp_path / "bad-dask.csv").exists()
     dask_part = (tmp_path / "bad-dask.csv.partial").read_bytes()
     assert len(dask_part.splitlines()) == 1 + 1234
     assert dask_part == (tmp_path / "bad-local.csv.partial").read_bytes()
