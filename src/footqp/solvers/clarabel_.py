@@ -25,15 +25,48 @@ __all__ = ["solve"]
 NAME = "clarabel"
 
 
-def _dense_csc(M: np.ndarray, sparse):
-    """``M`` as a CSC matrix with every entry stored (no sparsity search: these
-    problems are small and dense, and building the pattern costs more than it saves)."""
-    m, k = M.shape
-    return sparse.csc_array(
-        (np.asfortranarray(M).ravel(order="F"), np.tile(np.arange(m), k),
-         np.arange(0, m * k + 1, m)),
-        shape=(m, k),
-    )
+class _CSC:
+    """A CSC matrix as Clarabel reads it (``data, indices, indptr, nnz, shape``).
+
+    Built here with a canonical pattern (sorted, no duplicates), so scipy's
+    construction checks (~50 us a matrix, as long as Clarabel's whole solve of
+    a foot) are not needed.
+    """
+
+    __slots__ = ("data", "indices", "indptr", "nnz", "shape")
+    has_canonical_format = True
+    has_sorted_indices = True
+
+    def __init__(self, data, indices, indptr, shape):
+        self.data = np.ascontiguousarray(data, dtype=float)
+        self.indices = indices
+        self.indptr = indptr
+        self.nnz = int(indptr[-1])
+        self.shape = shape
+
+
+def _upper_csc(P: np.ndarray) -> _CSC:
+    """The upper triangle of ``P``, every entry stored (these problems are small and
+    dense: a sparsity search costs more than it saves)."""
+    n = P.shape[0]
+    cols, rows = np.tril_indices(n)  # column-major order of the upper triangle
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.arange(1, n + 1), out=indptr[1:])
+    return _CSC(P[rows, cols], rows.astype(np.int64), indptr, (n, n))
+
+
+def _constraint_csc(M: np.ndarray) -> _CSC:
+    """``[M; -I]`` in CSC: ``M`` (the equality and inequality rows) dense, then the
+    bounds' identity, one entry per column."""
+    k, n = M.shape
+    data = np.empty((k + 1, n))
+    data[:k] = M
+    data[k] = -1.0
+    idx = np.empty((k + 1, n), np.int64)
+    idx[:k] = np.arange(k)[:, None]
+    idx[k] = k + np.arange(n)
+    indptr = np.arange(0, (k + 1) * n + 1, k + 1, dtype=np.int64)
+    return _CSC(data.ravel(order="F"), idx.ravel(order="F"), indptr, (k + n, n))
 
 
 def solve(
@@ -52,14 +85,13 @@ def solve(
     """
     del subsolver, warm_start
     import clarabel
-    from scipy import sparse
 
     t0 = time.perf_counter()
     n, me, mi = qp.n, qp.m_eq, qp.m_in
     if "clarabel" not in qp.memo:
         qp.memo["clarabel"] = (
-            _dense_csc(np.triu(qp.P), sparse),
-            _dense_csc(np.vstack([qp.A, qp.G, -np.eye(n)]), sparse),
+            _upper_csc(qp.P),
+            _constraint_csc(np.vstack([qp.A, qp.G])),
             np.concatenate([qp.b, qp.h, -qp.lb]),
             np.array(qp.q),
         )

@@ -29,7 +29,7 @@ Multipliers map back as ``y = E y~ / c``, ``z = F z~ / c``, ``w = w~ / (c D)``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -121,7 +121,8 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
     Ps = D[:, None] * P * D[None, :]
     qs = D * qp.q
     c = 1.0 / max(1.0, float(np.mean(np.max(np.abs(Ps), axis=0))), float(np.abs(qs).max()))
-    scaled = QuadraticProgram(
+    scaled = _derived_qp(
+        qp,
         P=c * Ps,
         q=c * qs,
         A=E[:, None] * A * D[None, :],
@@ -129,6 +130,18 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
         G=F[:, None] * G * D[None, :],
         h=F * qp.h,
         lb=qp.lb / D,
-        names=qp.names,
     )
     return scaled, Scaling(D, E, F, c)
+
+
+def _derived_qp(qp: QuadraticProgram, **arrays) -> QuadraticProgram:
+    """A :class:`QuadraticProgram` of data derived from the checked ``qp`` by finite
+    factors (so of the same shapes, finite), set read-only without the copies and
+    checks of its constructor (they cost as much as the scaling itself)."""
+    out = object.__new__(QuadraticProgram)
+    for f in fields(QuadraticProgram):
+        value = arrays.get(f.name, getattr(qp, f.name))
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+        out.__dict__[f.name] = value
+    return out
