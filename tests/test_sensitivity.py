@@ -242,6 +242,35 @@ def test_degenerate_point_one_sided_derivatives():
     assert "left" in jac.as_dict()
 
 
+def test_weakly_active_without_kink():
+    """Heads 3-5 lifted, heel down: rays 4 and 5 carry nothing, so bands 4 and 5 sit
+    exactly at slack (T = 0, slack 0) and stay so under any small change: weakly active,
+    but the map has no kink there (left == right == central differences)."""
+    case = footqp.LoadCase(beta_deg=-2.8, heel_load=0.45, alpha_deg=2.0,
+                           floor_offset_cm=(0.01, 0.0, 0.0, 0.0, 0.0))
+    names = ["beta_deg", "heel_load", "floor_offset_cm:1"]
+    jac = jacobian(PARAMS, case, names, solver=SOLVER)
+    assert jac.degenerate == ("T4 >= 0", "T5 >= 0")
+    np.testing.assert_array_equal(jac.left, jac.matrix)
+    for k, name in enumerate(names):
+        fd, same = _central(PARAMS, case, name)
+        assert same
+        assert np.abs(fd - jac.matrix[:, k]).max() <= 1e-6 * np.abs(jac.matrix[:, k]).max()
+
+
+def test_prepared_foot_linear_term():
+    """PreparedFoot.linear_term: q of another beta / supports, as assemble builds it."""
+    case = footqp.LoadCase(alpha_deg=2.0, heel_load=0.2)
+    fast = footqp.PreparedFoot(footqp.assemble(PARAMS, case))
+    other = case.replace(beta_deg=1.5, floor_offset_cm=(0.0, 0.1, 0.0, 0.0, 0.2))
+    q = fast.linear_term(beta_deg=1.5, floor_offset_cm=other.floor_offset_cm)
+    np.testing.assert_allclose(q, footqp.assemble(PARAMS, other).linear, rtol=0, atol=1e-16)
+    x, _ = fast.solve_arrays(q=q)
+    np.testing.assert_allclose(x, footqp.solve(PARAMS, other, solver=SOLVER).x, atol=1e-12)
+    with pytest.raises(footqp.errors.LoadCaseError, match="floor_offset_cm"):
+        fast.linear_term(floor_offset_cm=(0.1,) * 5)
+
+
 @pytest.mark.parametrize("mode", ["share", "moment", "heel_up"])
 def test_batched_equals_single(mode):
     rng = np.random.default_rng(11)
