@@ -79,7 +79,7 @@ def _png(fig, dpi: int = 84) -> str:
         plt.close(fig)
 
 
-def _short(value, limit: int = 70) -> str:
+def _short(value, limit: int = 160) -> str:
     if isinstance(value, np.ndarray):
         a = np.atleast_2d(value)
         text = "; ".join(", ".join(f"{x:g}" for x in row) for row in a)

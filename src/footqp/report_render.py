@@ -19,14 +19,15 @@ DIFF_CLASSES = ((5e-4, "d0"), (1e-3, "d1"), (1e-2, "d2"), (float("inf"), "d3"))
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:2em auto;
-max-width:1250px;color:#222;line-height:1.4;padding:0 1em}
+max-width:1400px;color:#222;line-height:1.4;padding:0 1em}
 h1{font-size:1.6em}h2{border-bottom:2px solid #ccc;padding-bottom:.2em;margin-top:1.8em}
 table{border-collapse:collapse;margin:.6em 0;font-size:.82em}
 td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}
 th{background:#eee}td.l,th.l{text-align:left;white-space:normal}
 .d0{background:#d9f2d9}.d1{background:#fff3b0}.d2{background:#ffd199}.d3{background:#f4a6a6}
 .bad{color:#b00020;font-weight:bold}.note{color:#555;font-size:.9em}
-#table1 td{white-space:nowrap}
+#table1 td{white-space:nowrap}#table1 td:last-child{white-space:normal;min-width:7em}
+summary{cursor:pointer;margin:.4em 0;color:#225}
 img{max-width:100%;border:1px solid #ddd;margin:.4em 0}
 code{background:#f4f4f4;padding:0 3px}
 """
@@ -91,6 +92,12 @@ class _Html:
         parts.append("</tbody></table>")
         self.out.append("".join(parts))
 
+    def details(self, summary: str) -> None:
+        self.out.append(f"<details><summary>{html.escape(summary)}</summary>")
+
+    def end_details(self) -> None:
+        self.out.append("</details>")
+
     def img(self, b64: str, alt: str) -> None:
         self.out.append(f'<figure><img src="data:image/png;base64,{b64}" '
                         f'alt="{html.escape(alt)}"><figcaption class="note">'
@@ -123,6 +130,12 @@ class _Markdown:
         lines += ["| " + " | ".join(cell(c) for c in row) + " |" for row in rows]
         self.out.append("\n".join(lines) + "\n")
 
+    def details(self, summary: str) -> None:
+        self.out.append(f"**{summary}**\n")
+
+    def end_details(self) -> None:
+        pass
+
     def img(self, b64: str, alt: str) -> None:
         self.out.append(f"![{alt}](data:image/png;base64,{b64})\n")
 
@@ -151,6 +164,15 @@ def _vec(v, prec: int = 4) -> str:
     return "(" + ", ".join(_f(x, prec) for x in v) + ")"
 
 
+def _signs(invalid) -> str:
+    """``["T4 < 0", "T5 < 0"]`` -> ``"T4, T5 < 0"``."""
+    groups: dict[str, list[str]] = {}
+    for v in invalid:
+        word = v.split()[0]
+        groups.setdefault(word[0], []).append(word)
+    return "; ".join(", ".join(ws) + " < 0" for ws in groups.values())
+
+
 def _cases(ns) -> str:
     ns = list(ns)
     return ", ".join(map(str, ns)) if ns else "none"
@@ -166,12 +188,16 @@ def _content(w, r: dict[str, Any]) -> None:
         "the model and its derivation are in docs/model.md.", "note")
 
     w.h(2, "1. Versions and parameter set", "versions")
-    w.table(["package", "version"], [[k, val] for k, val in v.items()], left=1)
+    w.p("; ".join(f"{k} {val}" for k, val in v.items()) + ".")
     par = r["parameters"]
+    n_inf = sum(x["inferred"] for x in par["rows"])
     w.p(f"Parameter set {par['name']!r}: {par['citation']}")
+    w.details(f"The {len(par['rows'])} fields of {par['name']!r} with their units and "
+              f"sources ({n_inf} inferred, not printed: docs/model.md §8)")
     w.table(["field", "value", "unit", "source", "inferred"],
             [[x["field"], x["value"], x["unit"], x["source"],
               ("INFERRED", "bad", None) if x["inferred"] else ""] for x in par["rows"]], left=4)
+    w.end_details()
 
     w.h(2, "2. Table 1: printed and computed", "table1")
     m = r["table1_max"]
@@ -194,7 +220,7 @@ def _content(w, r: dict[str, Any]) -> None:
             row.append((f"{pub:.3f} / {calc:.5f}", diff_class(d), f"difference {d:+.2e}"))
         big = max(abs(d) for d in t["difference"])
         row += [(f"{big:.5f}", diff_class(big), None),
-                (", ".join(t["invalid"]), "bad", None) if t["invalid"] else ""]
+                (_signs(t["invalid"]), "bad", None) if t["invalid"] else ""]
         rows.append(row)
     w.table(header, rows, ident="table1")
     ro = r["rounding"]
@@ -324,7 +350,7 @@ def _content(w, r: dict[str, Any]) -> None:
              "not physical", "contact R1..R5", "lifted", "slack"],
             [[str(x["case"]), x["inputs"], (f"{x['dT']:.4f}", diff_class(x["dT"]), None),
               (f"{x['dM']:.4f}", diff_class(x["dM"]), None), _vec(x["R"], 3),
-              (", ".join(x["invalid"]), "bad", None) if x["invalid"] else "",
+              (_signs(x["invalid"]), "bad", None) if x["invalid"] else "",
               _vec(x["contact_R"], 3) if not x["valid"] and x["contact_R"] else "",
               _cases(x["lifted"]) if x["lifted"] else "", _cases(x["slack"]) if x["slack"]
               else ""] for x in r["exact_cases"]], ident="exact", left=2)
