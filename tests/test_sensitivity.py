@@ -242,6 +242,29 @@ def test_degenerate_point_one_sided_derivatives():
     assert "left" in jac.as_dict()
 
 
+def test_degenerate_heel_exactly_unloading():
+    """Moment prescribed: at M* the heel carries exactly nothing with zero gap (R0 of the
+    bilateral solution is affine in M, so two solves give M*).  Above M* the heel stays
+    unloaded (R0 = 0), below it R0 grows: the inequality branch of the critical cone."""
+    base = footqp.LoadCase(moment=0.3, alpha_deg=2.0, beta_deg=1.0)
+    r = [solve_bilateral(footqp.assemble(PARAMS, base.replace(moment=m))).R0
+         for m in (0.2, 0.3)]
+    case = base.replace(moment=float(0.2 - r[0] * 0.1 / (r[1] - r[0])))
+    names = ["moment", "beta_deg"]
+    jac = jacobian(PARAMS, case, names, solver=SOLVER)
+    assert jac.degenerate == ("R0 >= 0",)
+    assert jac["R0", "moment"] == pytest.approx(0.0, abs=1e-9)
+    assert jac.left[11, 0] < -0.1  # the heel takes load as M decreases
+    y0, _ = _outputs(PARAMS, case)
+    for k, name in enumerate(names):
+        t = 1e-6
+        right = (_outputs(*_perturbed(PARAMS, case, name, t))[0] - y0) / t
+        left = (y0 - _outputs(*_perturbed(PARAMS, case, name, -t))[0]) / t
+        scale = np.abs(jac.matrix[:, k]).max()
+        assert np.abs(right - jac.matrix[:, k]).max() <= 1e-5 * scale, name
+        assert np.abs(left - jac.left[:, k]).max() <= 1e-5 * scale, name
+
+
 def test_weakly_active_without_kink():
     """Heads 3-5 lifted, heel down: rays 4 and 5 carry nothing, so bands 4 and 5 sit
     exactly at slack (T = 0, slack 0) and stay so under any small change: weakly active,
