@@ -326,8 +326,11 @@ def run_sweep(
                     stats["residual"] = max(stats["residual"],
                                             float(np.max(res["kkt_residual"])))
                 if keep is not None:
-                    keep.append({k: cols[k] for k in (*source.names, "R0",
-                                                      *(f"R{j + 1}" for j in range(N_RAYS)))})
+                    # the plot reads lift-off / slack from R, T (and gap, slack for contours)
+                    keep.append({k: cols[k] for k in (*source.names, "R0", *(
+                        f"{q}{j + 1}{u}" for q, u in (("R", ""), ("T", ""), ("gap", "_cm"),
+                                                      ("slack", "_cm"))
+                        for j in range(N_RAYS))) if k in cols})
                 bar.update(n_ok)
                 if err is not None:
                     raise row_exception(err, source.where(err["index"]))
