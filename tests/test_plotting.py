@@ -162,3 +162,28 @@ def test_sweep_more_inputs_fall_back_to_curves(tmp_path, params):
         assert ax.get_xlabel() == "floor tilt β (deg; + supination)"
     finally:
         plt.close(fig)
+
+
+def test_run_sweep_hands_the_plot_forces_and_gaps(tmp_path, params, monkeypatch):
+    import footqp.plotting.sweep as ps
+    from footqp.sweep import grid_table, run_sweep
+
+    seen = {}
+    original = ps.plot_sweep
+
+    def spy(table, x, out, **kw):
+        seen.update(table)
+        return original(table, x, out, **kw)
+
+    monkeypatch.setattr(ps, "plot_sweep", spy)
+    run_sweep(params, grid_table(heel_load="0:0.4:0.2", alpha_deg=1), out=tmp_path / "h.csv",
+              plot=tmp_path / "h.png")
+    for j in range(1, 6):
+        assert {f"R{j}", f"T{j}", f"gap{j}_cm", f"slack{j}_cm"} <= set(seen)
+    # case 3's slack bands 4 and 5 (heel share 0) reach the lanes of the plot
+    fig = sweep_figure(seen)
+    try:
+        gids = {p.get_gid() for p in fig.axes[1].patches}
+        assert {"slack:4", "slack:5"} <= gids
+    finally:
+        plt.close(fig)

@@ -241,7 +241,8 @@ def _plot_1d(plt, cols, x_column, rows, title, max_points):
     handles, _ = ax.get_legend_handles_labels()
     from matplotlib.patches import Patch
 
-    handles.append(Patch(color="0.85", label="some head lifted off"))
+    if lifted_any.any():
+        handles.append(Patch(color="0.85", label="some head lifted off"))
     ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
               borderaxespad=0.0, frameon=False)
     # one lane per head: filled = lifted off (R_j = 0), hatched = band slack (T_j = 0)
