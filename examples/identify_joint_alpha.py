@@ -61,7 +61,10 @@ def head_loads(params, alpha, *, jacobian: bool = False):
 
 def identify(params, measured, start):
     """Least squares with the exact Jacobian: ``(alpha, result)``."""
-    from scipy.optimize import least_squares
+    try:
+        from scipy.optimize import least_squares
+    except ImportError:  # pragma: no cover
+        raise SystemExit('this study needs scipy: pip install "footqp[studies]"') from None
 
     def residual(alpha):
         return (head_loads(params, alpha) - measured).ravel() / NOISE

@@ -43,7 +43,10 @@ def _case(z):
 
 def optimise(params, start=(2.0, 0.0, 0.0, 0.0, 0.0)):
     """SLSQP with exact gradients: ``(z, R, iterations)``, ``z = (beta, s1..s4)``."""
-    from scipy.optimize import minimize
+    try:
+        from scipy.optimize import minimize
+    except ImportError:  # pragma: no cover
+        raise SystemExit('this study needs scipy: pip install "footqp[studies]"') from None
 
     cache: dict[tuple, footqp.Jacobian] = {}
 
