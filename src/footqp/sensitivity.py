@@ -295,7 +295,15 @@ def jacobian(
     -----
     ``floor_offset_cm:<j>`` is the derivative of the QP's map; a load case
     itself refuses supports under every head (:class:`footqp.LoadCase`), and with
-    the heel share prescribed the five columns sum to zero.
+    the heel share prescribed the five columns sum to zero.  ``heel_height_cm``
+    with the heel down (heel share 0) is the right derivative (the heel cannot
+    go below the floor).
+
+    At a degenerate point (``degenerate`` not empty) ask for the one-sided
+    derivatives: ``jac.matrix`` (each input increased), ``jac.left`` (each
+    decreased), ``jac.directional(d)`` along any direction ``d``.  A weakly
+    active constraint that stays weakly active along a direction (a band at
+    slack on an unloaded ray) gives no kink: then ``left == matrix``.
     """
     from .contact import solve
 
