@@ -95,6 +95,8 @@ def _units(rows: _Rows) -> np.ndarray:
 
 
 def _complex_step(rows: _Rows, inp: _Input) -> _Deriv:
+    """Derivatives of ``H, g, d_j, x_R`` (and ``A, b`` with the moment prescribed) by the
+    complex step: the heel height steps the rows only, a parameter field the whole foot."""
     p = rows.params
     h = rows.heel_height_cm.astype(complex)
     if inp.kind == "heel_height_cm":
@@ -126,6 +128,9 @@ def _complex_step(rows: _Rows, inp: _Input) -> _Deriv:
 
 
 def _derivative(rows: _Rows, inp: _Input) -> _Deriv:
+    """The data's derivative for one input: closed forms for beta (``dDelta_j = z_j
+    sec^2(beta) dbeta``), supports, heel share, moment and alpha (``H`` is linear in each
+    joint's alpha); the complex step for the rest."""
     m = rows.x.shape[0]
     n = 2 * N_RAYS
     L = rows.params.foot_length_cm
