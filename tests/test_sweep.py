@@ -476,8 +476,12 @@ def test_output_setup_errors(tmp_path, foot_params):
         run_sweep(foot_params, cols, out=tmp_path / "x.csv", workers=2, scheduler="tcp://x:1")
     with pytest.raises(SweepError, match="does not exist"):
         run_sweep(foot_params, cols, out=tmp_path / "no" / "x.csv")
-    with pytest.raises(SweepError, match="is a directory"):
-        run_sweep(foot_params, cols, out=tmp_path)
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("x")
+    with pytest.raises(SweepError, match="not parts of a sweep dataset"):
+        run_sweep(foot_params, cols, out=tmp_path / "mine")
+    (tmp_path / "mine" / "notes.txt").unlink()
+    (tmp_path / "mine").rmdir()
     with pytest.raises(SweepError, match="chunk_size"):
         run_sweep(foot_params, cols, out=tmp_path / "x.csv", chunk_size=10**7)
     src = tmp_path / "in.csv"
@@ -537,12 +541,46 @@ def test_dask_cluster_gives_the_same_bytes(tmp_path, foot_params):
         with pytest.raises(LoadCaseError, match=r"'beta_deg'.*data row 1235"):
             run_sweep(foot_params, bad, out=tmp_path / "bad-dask.csv", chunk_size=256,
                       scheduler=address)
+        # each worker solves and writes its block as one part of a dataset
+        pq = pytest.importorskip("pyarrow.parquet")
+        run_sweep(foot_params, cols, out=tmp_path / "serial.parquet", chunk_size=256)
+        summary = run_sweep(foot_params, cols, out=f"{tmp_path}/parts/", chunk_size=256,
+                            scheduler=address)
+        assert summary.rows == 2000 and summary.out == f"{tmp_path}/parts/"
+        parts = sorted(p.name for p in (tmp_path / "parts").iterdir())
+        assert parts == [f"part-{i:06d}.parquet" for i in range(8)]  # 2000 / 256 blocks
+        assert pq.read_table(tmp_path / "parts").equals(pq.read_table(tmp_path / "serial.parquet"))
     assert not (tmp_path / "bad-dask.csv").exists()
     dask_part = (tmp_path / "bad-dask.csv.partial").read_bytes()
     assert len(dask_part.splitlines()) == 1 + 1234
     assert dask_part == (tmp_path / "bad-local.csv.partial").read_bytes()
     local = (tmp_path / "local.csv").read_bytes().splitlines(keepends=True)
     assert dask_part.splitlines(keepends=True)[:1 + 1024] == local[:1 + 1024]
+
+
+def test_dataset_output_is_atomic_and_equals_one_file(tmp_path, foot_params):
+    pq = pytest.importorskip("pyarrow.parquet")
+    cols = _mixed_table(700, seed=3)
+    run_sweep(foot_params, cols, out=tmp_path / "one.parquet", chunk_size=100)
+    one = pq.read_table(tmp_path / "one.parquet")
+    run_sweep(foot_params, cols, out=f"{tmp_path}/ds/", chunk_size=100)
+    assert len(list((tmp_path / "ds").iterdir())) == 7
+    assert pq.read_table(tmp_path / "ds").equals(one)  # row for row, units metadata too
+    before = {p.name: p.read_bytes() for p in (tmp_path / "ds").iterdir()}
+    bad = _bad(cols, beta_deg=(345, 60.0))
+    with pytest.raises(LoadCaseError, match=r"data row 346.*ds\.partial") as info:
+        run_sweep(foot_params, bad, out=tmp_path / "ds", chunk_size=100)  # existing dir
+    assert {p.name: p.read_bytes() for p in (tmp_path / "ds").iterdir()} == before
+    partial = tmp_path / "ds.partial"
+    assert info.value.partial == f"{partial}/"
+    assert sorted(p.name for p in partial.iterdir()) == [f"part-{i:06d}.parquet"
+                                                         for i in range(4)]
+    kept = pq.read_table(partial)
+    assert kept.num_rows == 345 and kept.slice(0, 300).equals(one.slice(0, 300))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "ds.partial", "one.parquet"]
+    (tmp_path / "ds" / "notes.txt").write_text("mine")
+    with pytest.raises(SweepError, match="not parts of a sweep dataset"):
+        run_sweep(foot_params, cols, out=tmp_path / "ds", chunk_size=100)
 
 
 # ------------------------------------------------------------------ plot

@@ -56,11 +56,15 @@ output columns (one row per load case, in the input order):
 output safety: the table is written to a temporary file beside --out and renamed
 into place only when every row solved; an existing file is untouched until then.
 On an error or an interruption (Ctrl-C: exit 130, SIGTERM: exit 143) the rows
-solved are kept in OUT.partial and the message says so.
+solved are kept in OUT.partial and the message says so.  --out DIR/ writes a
+Parquet dataset (part-000000.parquet, ...; read it with pyarrow.parquet.read_table),
+row for row the table of a single file; with --workers or --scheduler each worker
+writes the parts it solved (DIR must be on a file system every worker sees).
 
 examples:
   footqp sweep --beta-deg -5:5:0.1 --heel-height-cm 0:12:0.5 --alpha-deg 10 --out grid.parquet
   footqp sweep --cases examples/cases.csv --out results.csv
+  footqp sweep --beta-deg -5:5:0.0001 --heel-height-cm 0:9:1 --out results/ --workers 2
 """
 
 
@@ -84,7 +88,9 @@ def _register_sweep(sub) -> None:
         p.add_argument(flag, metavar="SPEC", help=help_)
     _add_params(p)
     p.add_argument("--out", metavar="FILE", help="output .csv, .parquet or .pq, written "
-                   "atomically; - for stdout (default: CSV on stdout)")
+                   "atomically; DIR/ (a trailing slash) for a partitioned Parquet dataset, "
+                   "one part per block written by the worker that solved it; - for stdout "
+                   "(default: CSV on stdout)")
     p.add_argument("--format", choices=("csv", "parquet"), help="output format (default: "
                    "from the suffix of --out; CSV on stdout)")
     p.add_argument("--chunk-size", type=int, default=8192, metavar="N",

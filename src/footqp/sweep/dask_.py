@@ -100,9 +100,8 @@ def dask_client(scheduler: str | None, workers: int | None):
         raise
 
 
-def run_distributed(client, task: Callable, params, blocks: Iterable, emit: Callable,
-                    task_args: tuple = ()) -> int:
-    """Submit ``task(params, block, start, *task_args)`` per block; ``emit`` results in order.
+def run_distributed(client, task: Callable, params, items: Iterable, emit: Callable) -> int:
+    """Submit ``task(params, *args)`` for each ``(tag, args)``; ``emit(tag, result)`` in order.
 
     At most ``2 * workers + 1`` tasks are in flight (bounded memory); on an error
     or an interruption the tasks still running are cancelled.  Returns the
@@ -112,15 +111,14 @@ def run_distributed(client, task: Callable, params, blocks: Iterable, emit: Call
     remote_params = client.scatter(params, broadcast=True)
     window: deque = deque()
     try:
-        for start, block in blocks:
-            fut = client.submit(task, remote_params, block, start, *task_args, pure=False)
-            window.append((block, fut))
+        for tag, args in items:
+            window.append((tag, client.submit(task, remote_params, *args, pure=False)))
             while len(window) > 2 * n_workers + 1:
-                b, f = window.popleft()
-                emit(b, f.result())
+                t, f = window.popleft()
+                emit(t, f.result())
         while window:
-            b, f = window.popleft()
-            emit(b, f.result())
+            t, f = window.popleft()
+            emit(t, f.result())
     finally:
         if window:
             client.cancel([f for _, f in window])

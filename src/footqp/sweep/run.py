@@ -27,8 +27,9 @@ from ..parameters import N_RAYS, FootParameters
 from .blocks import Source, row_exception, solve_block
 from .columns import CATEGORICAL_COLUMNS, NUMERIC_COLUMNS, is_joint_column, result_columns
 from .dask_ import check_scheduler, check_workers, dask_client, run_distributed
+from .dataset import Dataset, is_dataset_target, solve_and_write
 from .errors import SweepError, SweepInterrupted
-from .tables import table_format
+from .tables import PARQUET_HINT, table_format
 from .writers import TableWriter, check_target
 
 __all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_ROWS", "MAX_CHUNK", "PLOT_SUFFIXES", "SweepSummary",
@@ -262,9 +263,20 @@ def run_sweep(
         check_workers(workers)
     if scheduler is not None:
         scheduler = check_scheduler(scheduler)
-    if out is not None:
-        check_target(out)
-    fmt = table_format(out, fmt)
+    dataset = is_dataset_target(out)
+    if dataset:
+        if fmt is not None and str(fmt).lower() != "parquet":
+            raise SweepError(f"a dataset directory ({os.fspath(out)!r}) is written as Parquet "
+                             f"parts, not {fmt!r}")
+        fmt = "parquet"
+        try:
+            import pyarrow.parquet  # noqa: F401
+        except ImportError as exc:
+            raise ImportError(PARQUET_HINT) from exc
+    else:
+        if out is not None:
+            check_target(out)
+        fmt = table_format(out, fmt)
     if fmt == "parquet" and out is None:
         raise SweepError("a Parquet table needs an output file (out)")
     read = [os.fspath(p) for p in inputs]
@@ -309,49 +321,78 @@ def run_sweep(
                    dynamic_ncols=True)
         writer = None
         client = cluster = None
+        metadata = {"footqp.parameters": params.name}
+        # the plot reads lift-off / slack from R, T (and gap, slack for its contours)
+        keep_names = (*source.names, "R0", *(f"{q}{j + 1}{u}" for q, u in (
+            ("R", ""), ("T", ""), ("gap", "_cm"), ("slack", "_cm")) for j in range(N_RAYS)))
+        done = {"blocks": 0, "keep": 0}  # blocks written in order; dataset parts to keep
         try:
-            writer = TableWriter(out, fmt, names, csv_engine=csv_engine,
-                                 metadata={"footqp.parameters": params.name})
+            if dataset:
+                writer = Dataset(out)
+            else:
+                writer = TableWriter(out, fmt, names, csv_engine=csv_engine, metadata=metadata)
 
-            def emit(block, result):
+            def account(n_ok, counts, fallback, residual, kept):
+                for k, c in counts.items():
+                    groups[k] = groups.get(k, 0) + c
+                stats["fallback"] += fallback
+                stats["residual"] = max(stats["residual"], residual)
+                if keep is not None:
+                    keep.append(kept)
+                bar.update(n_ok)
+
+            def emit(block, result):  # one file: the client writes
                 res, n_ok, err, counts = result
                 cols = {k: v[:n_ok] for k, v in block.items()}
                 cols.update(res)
                 with sig.held():  # a signal now lands after the whole block
                     writer.write(cols)
-                for k, c in counts.items():
-                    groups[k] = groups.get(k, 0) + c
-                if n_ok:
-                    stats["fallback"] += int(np.sum(res["status"] != "solved"))
-                    stats["residual"] = max(stats["residual"],
-                                            float(np.max(res["kkt_residual"])))
-                if keep is not None:
-                    # the plot reads lift-off / slack from R, T (and gap, slack for contours)
-                    keep.append({k: cols[k] for k in (*source.names, "R0", *(
-                        f"{q}{j + 1}{u}" for q, u in (("R", ""), ("T", ""), ("gap", "_cm"),
-                                                      ("slack", "_cm"))
-                        for j in range(N_RAYS))) if k in cols})
-                bar.update(n_ok)
+                account(n_ok, counts,
+                        int(np.sum(res["status"] != "solved")) if n_ok else 0,
+                        float(np.max(res["kkt_residual"])) if n_ok else 0.0,
+                        {k: cols[k] for k in keep_names} if keep is not None else None)
                 if err is not None:
                     raise row_exception(err, source.where(err["index"]))
 
-            blocks = _blocks(source, int(chunk_size))
+            def emit_part(index, result):  # a dataset: the task wrote its part
+                n_ok, err, counts, fallback, residual, kept = result
+                writer.rows += n_ok
+                done["keep"] = index + 1
+                account(n_ok, counts, fallback, residual, kept)
+                if err is not None:
+                    raise row_exception(err, source.where(err["index"]))
+                done["blocks"] = index + 1
+
+            if dataset:
+                kept_cols = keep_names if keep is not None else ()
+                task, sink = solve_and_write, emit_part
+                items = ((i, (block, start, source.joint_columns, writer.folder, i, names,
+                              metadata, kept_cols))
+                         for i, (start, block) in enumerate(_blocks(source, int(chunk_size))))
+            else:
+                task, sink = solve_block, emit
+                items = ((block, (block, start, source.joint_columns))
+                         for start, block in _blocks(source, int(chunk_size)))
             if scheduler is None and workers is None:
-                for start, block in blocks:
-                    emit(block, solve_block(params, block, start, source.joint_columns))
+                for tag, args in items:
+                    sink(tag, task(params, *args))
             else:
                 client, cluster = dask_client(scheduler, workers)
-                n_workers = run_distributed(client, solve_block, params, blocks, emit,
-                                            (source.joint_columns,))
+                n_workers = run_distributed(client, task, params, items, sink)
             bar.close()
             written = writer.commit()
         except BaseException as exc:
             sig.quiet()
             bar.close()
-            partial = writer.abort() if writer is not None else None
-            _close(client, cluster)
+            _close(client, cluster)  # no task writes a part after this
             client = cluster = None
+            partial = None
+            if writer is not None:
+                partial = (writer.abort(done["keep"] if isinstance(exc, FootqpError)
+                                        else done["blocks"]) if dataset else writer.abort())
             rows = writer.rows if writer is not None else 0
+            if dataset and partial is None:
+                rows = 0
             if isinstance(exc, KeyboardInterrupt):
                 signum = getattr(exc, "signum", signal.SIGINT)
                 raise SweepInterrupted(signum, rows, partial) from None
@@ -372,7 +413,7 @@ def run_sweep(
         from ..plotting.sweep import plot_sweep
 
         table = {k: np.concatenate([p[k] for p in keep]) if keep else np.empty(0)
-                 for k in (keep[0] if keep else {})}
+                 for k in keep_names}
         plot_path = os.fspath(plot_sweep(table, plot_x, plot))
     return SweepSummary(
         rows=writer.rows, out=written, fmt=fmt,

@@ -39,6 +39,37 @@ def partial_path(out) -> str:
     return os.fspath(out) + ".partial"
 
 
+def text_columns(names) -> list[str]:
+    """The text columns (categoricals, ``status``); every other column is float64."""
+    return [k for k in names if k in _STRINGS]
+
+
+def parquet_schema(names, metadata: Mapping[str, str] | None = None):
+    """The Arrow schema of a sweep table: float64 / text, each field with its unit."""
+    import pyarrow as pa
+
+    fields = [pa.field(k, pa.string() if k in _STRINGS else pa.float64(),
+                       metadata={"unit": unit_of(k)}) for k in names]
+    meta = {"footqp.units": json.dumps({k: unit_of(k) for k in names})}
+    meta.update(metadata or {})
+    return pa.schema(fields, metadata=meta)
+
+
+def arrow_table(schema, columns: Mapping[str, np.ndarray]):
+    """Columns as an Arrow table of ``schema`` (NaN -> null: an empty CSV cell)."""
+    import pyarrow as pa
+
+    arrays = []
+    for f in schema:
+        v = columns[f.name]
+        if f.type == pa.string():
+            arrays.append(pa.array(np.asarray(v, dtype=object), type=pa.string()))
+        else:
+            arrays.append(pa.array(np.asarray(v, dtype=float), type=pa.float64(),
+                                   from_pandas=True))
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
 def _have_pyarrow() -> bool:
     try:
         import pyarrow.csv  # noqa: F401
@@ -116,7 +147,10 @@ class TableWriter:
             self.schema = self._schema(pa, metadata)
             self.tmp, self._fh = _open_temp(self.target)
             try:
-                self._w = pq.ParquetWriter(self._fh, self.schema)
+                # dictionary encoding only for the text columns: on float columns it
+                # costs ~8x the write time and makes the file larger
+                self._w = pq.ParquetWriter(self._fh, self.schema,
+                                           use_dictionary=text_columns(self.names))
             except BaseException:
                 self._discard()
                 raise
@@ -145,13 +179,7 @@ class TableWriter:
             )
 
     def _schema(self, pa, metadata):
-        fields = [
-            pa.field(k, pa.string() if s else pa.float64(), metadata={"unit": unit_of(k)})
-            for k, s in zip(self.names, self._strings, strict=True)
-        ]
-        meta = {"footqp.units": json.dumps({k: unit_of(k) for k in self.names})}
-        meta.update(metadata or {})
-        return pa.schema(fields, metadata=meta)
+        return parquet_schema(self.names, metadata)
 
     # ------------------------------------------------------------------ write
     def write(self, columns: Mapping[str, np.ndarray]) -> None:
@@ -165,16 +193,7 @@ class TableWriter:
             raise SweepError("the table writer is closed")
         m = len(columns[self.names[0]]) if self.names else 0
         if self._w is not None:  # pyarrow: Parquet, or CSV
-            pa = self._pa
-            arrays = []
-            for k, s in zip(self.names, self._strings, strict=True):
-                v = columns[k]
-                if s:
-                    arrays.append(pa.array(np.asarray(v, dtype=object), type=pa.string()))
-                else:  # NaN -> null: an empty CSV cell
-                    arrays.append(pa.array(np.asarray(v, dtype=float), type=pa.float64(),
-                                           from_pandas=True))
-            table = pa.Table.from_arrays(arrays, schema=self.schema)
+            table = arrow_table(self.schema, columns)
             if m or self.fmt == "csv":
                 self._w.write_table(table)
         elif m:

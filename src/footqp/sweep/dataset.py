@@ -1,0 +1,136 @@
+"""A sweep written as a partitioned Parquet dataset: one part per block, by whoever solved it.
+
+``out`` ending in ``/`` (or an existing directory) selects it.  Each block is
+solved **and written** by one task (:func:`solve_and_write`, a Dask task with
+``workers`` / ``scheduler``, else a plain call), as ``part-000123.parquet`` of
+block 123, so no rows funnel through the client.  The parts, read in name
+order (``pyarrow.parquet.read_table(out)``), are row for row the table a
+serial run writes to one file.
+
+Atomic like a single file: parts go to a temporary directory beside ``out``,
+which replaces ``out`` only when every block solved (an existing dataset is
+untouched until then).  On an error or an interruption the parts before the
+first unsolved row are kept in ``<out>.partial/`` (the part of the failing block
+holding its rows before the bad one); parts of later blocks are removed.  With a
+real cluster, ``out`` must be on a file system every worker sees.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import secrets
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SweepError
+from .tables import PARQUET_HINT
+from .writers import arrow_table, parquet_schema, partial_path, text_columns
+
+__all__ = ["Dataset", "is_dataset_target", "solve_and_write"]
+
+_PART = re.compile(r"^part-(\d{6})\.parquet$")
+
+
+def is_dataset_target(out) -> bool:
+    """``out`` names a dataset directory: it ends with a separator or is a directory."""
+    if out is None:
+        return False
+    text = os.fspath(out)
+    return text.endswith(("/", os.sep)) or os.path.isdir(text)
+
+
+def part_name(index: int) -> str:
+    return f"part-{index:06d}.parquet"
+
+
+def write_part(folder: str, index: int, names, metadata, columns) -> int:
+    """Write one part atomically inside ``folder``; returns its rows."""
+    try:
+        import pyarrow.parquet as pq
+    except ImportError as exc:  # pragma: no cover
+        raise ImportError(PARQUET_HINT) from exc
+    schema = parquet_schema(names, metadata)
+    table = arrow_table(schema, columns)
+    final = os.path.join(folder, part_name(index))
+    tmp = os.path.join(folder, f".{part_name(index)}.{secrets.token_hex(4)}.tmp")
+    pq.write_table(table, tmp, use_dictionary=text_columns(names))
+    os.replace(tmp, final)
+    return table.num_rows
+
+
+def solve_and_write(params, block, start, joint_columns, folder, index, names, metadata,
+                    keep_columns=()):
+    """Solve one block and write its solved rows as part ``index`` (a Dask task).
+
+    Returns ``(n_ok, error, counts, fallback, max_residual, kept)``: only small
+    summaries travel back, plus the columns ``keep_columns`` (for a plot).
+    """
+    from .blocks import solve_block
+
+    res, n_ok, err, counts = solve_block(params, block, start, joint_columns)
+    cols = {k: v[:n_ok] for k, v in block.items()}
+    cols.update(res)
+    if n_ok:
+        write_part(folder, index, names, metadata, cols)
+    fallback = int(np.sum(res["status"] != "solved")) if n_ok else 0
+    residual = float(np.max(res["kkt_residual"])) if n_ok else 0.0
+    kept = {k: cols[k] for k in keep_columns}
+    return n_ok, err, counts, fallback, residual, kept
+
+
+class Dataset:
+    """The temporary directory of a dataset run, committed or kept as ``.partial``."""
+
+    def __init__(self, out):
+        text = os.fspath(out).rstrip("/" + os.sep) or os.fspath(out)
+        self.target = Path(text)
+        parent = self.target.parent if str(self.target.parent) else Path(".")
+        if not parent.is_dir():
+            raise SweepError(f"output {os.fspath(out)!r}: directory {os.fspath(parent)!r} does "
+                             "not exist")
+        if self.target.exists():
+            if not self.target.is_dir():
+                raise SweepError(f"output {os.fspath(out)!r} is a file, not a dataset directory")
+            foreign = [p.name for p in self.target.iterdir() if not _PART.match(p.name)]
+            if foreign:
+                raise SweepError(f"output {os.fspath(out)!r} holds files that are not parts of a "
+                                 f"sweep dataset ({foreign[:3]}): refusing to replace it")
+        self.tmp = parent / f".{self.target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+        self.tmp.mkdir()
+        self.rows = 0
+        self.parts = 0
+
+    @property
+    def folder(self) -> str:
+        return os.fspath(self.tmp)
+
+    def commit(self) -> str:
+        """Put the finished dataset in place of ``out`` (an old one is removed after)."""
+        old = None
+        if self.target.exists():
+            old = self.target.with_name(f".{self.target.name}.{secrets.token_hex(4)}.old")
+            os.replace(self.target, old)
+        os.replace(self.tmp, self.target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return os.fspath(self.target) + os.sep
+
+    def abort(self, keep_parts: int) -> str | None:
+        """Keep parts ``0..keep_parts-1`` as ``<out>.partial/``; ``None`` if no rows are kept."""
+        for p in self.tmp.iterdir():
+            m = _PART.match(p.name)
+            if m is None or int(m.group(1)) >= keep_parts:
+                p.unlink(missing_ok=True)  # later blocks, temporary files
+        if self.rows == 0 or not any(self.tmp.iterdir()):
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            return None
+        partial = Path(partial_path(self.target))
+        if partial.is_dir():
+            shutil.rmtree(partial)
+        elif partial.exists():
+            partial.unlink()
+        os.replace(self.tmp, partial)
+        return os.fspath(partial) + os.sep
