@@ -25,6 +25,17 @@ def params():
     return footqp.load_parameters("salathe1986")
 
 
+@pytest.fixture(scope="module")
+def case24(params):
+    """Case 24 solved, and its picture (shared by the tests that only read it)."""
+    import matplotlib.pyplot as plt
+
+    sol = footqp.solve(params, paper_case(24))
+    fig = foot_figure(sol)
+    yield sol, fig
+    plt.close(fig)
+
+
 def _by_gid(fig, kind):
     out = {}
     for ax in fig.axes:
@@ -39,66 +50,54 @@ def _discs(ax):
     return [p for p in ax.patches if isinstance(p, Circle)]
 
 
-def test_case24_discs_areas_and_the_lifted_head(params):
-    import matplotlib.pyplot as plt
-
-    sol = footqp.solve(params, paper_case(24))
+def test_case24_discs_areas_and_the_lifted_head(case24):
+    sol, fig = case24
     assert sol.lifted_heads == (5,)
-    fig = foot_figure(sol)
-    try:
-        loads = _by_gid(fig, "load:")
-        lifted = _by_gid(fig, "lifted:")
-        assert set(loads) == {f"load:head{j}" for j in (1, 2, 3, 4)}
-        assert set(lifted) == {"lifted:head5"}
-        assert not _by_gid(fig, "pull:")
-        bottom = loads["load:head1"][0]
-        assert len(_discs(bottom)) == 5  # heel up: five heads, no heel disc
-        # disc area is proportional to R_j
-        areas = np.array([loads[f"load:head{j}"][1].get_radius() ** 2 for j in (1, 2, 3, 4)])
-        np.testing.assert_allclose(areas / areas[0], sol.R[:4] / sol.R[0], rtol=1e-12)
-        # the lifted head is hollow and its gap is written in mm
-        hollow = lifted["lifted:head5"][1]
-        assert to_rgba(hollow.get_facecolor())[3] == 0.0
-        texts = [t.get_text() for t in bottom.texts]
-        assert any(f"lifted {10 * sol.gap_cm[4]:.2f} mm" in t for t in texts)
-        # every band is taut in case 24: solid lines
-        bands = _by_gid(fig, "band:")
-        assert sorted(bands) == [f"band:{j}:taut" for j in range(1, 6)]
-        assert all(b.get_linestyle() == "-" for _, b in bands.values())
-    finally:
-        plt.close(fig)
+    loads = _by_gid(fig, "load:")
+    lifted = _by_gid(fig, "lifted:")
+    assert set(loads) == {f"load:head{j}" for j in (1, 2, 3, 4)}
+    assert set(lifted) == {"lifted:head5"}
+    assert not _by_gid(fig, "pull:")
+    bottom = loads["load:head1"][0]
+    assert len(_discs(bottom)) == 5  # heel up: five heads, no heel disc
+    # disc area is proportional to R_j
+    areas = np.array([loads[f"load:head{j}"][1].get_radius() ** 2 for j in (1, 2, 3, 4)])
+    np.testing.assert_allclose(areas / areas[0], sol.R[:4] / sol.R[0], rtol=1e-12)
+    # the lifted head is hollow and its gap is written in mm
+    hollow = lifted["lifted:head5"][1]
+    assert to_rgba(hollow.get_facecolor())[3] == 0.0
+    texts = [t.get_text() for t in bottom.texts]
+    assert any(f"lifted {10 * sol.gap_cm[4]:.2f} mm" in t for t in texts)
+    # every band is taut in case 24: solid lines
+    bands = _by_gid(fig, "band:")
+    assert sorted(bands) == [f"band:{j}:taut" for j in range(1, 6)]
+    assert all(b.get_linestyle() == "-" for _, b in bands.values())
 
 
-def test_side_view_geometry_is_the_models(params):
-    import matplotlib.pyplot as plt
-
+def test_side_view_geometry_is_the_models(params, case24):
     from footqp.geometry import metatarsal_arcs
 
-    sol = footqp.solve(params, paper_case(24))
-    fig = foot_figure(sol)
-    try:
-        floors = _by_gid(fig, "floor:")
-        assert len(floors) == 5
-        arcs = metatarsal_arcs(params)
-        for j in range(5):
-            ax, line = floors[f"floor:{j + 1}"]
-            x, y = (np.asarray(v, float) for v in line.get_data())
-            # the floor passes through the head contact (x_0j, 0) at theta_j to x_j
-            slope = (y[1] - y[0]) / (x[1] - x[0])
-            assert slope == pytest.approx(math.tan(sol.foot.theta[j]), rel=1e-12)
-            assert np.interp(params.head_x_cm[j], x, y) == pytest.approx(0.0, abs=1e-12)
-            joints = [ln for ln in ax.lines if ln.get_gid() == f"joint:{j + 1}"]
-            xy = {(float(ln.get_xdata()[0]), float(ln.get_ydata()[0])) for ln in joints}
-            assert (params.metatarsal_base_x_cm[j], params.metatarsal_base_y_cm[j]) in xy
-            expected = 1 + sum(j + 1 in jt.rays for jt in params.proximal_joints)
-            assert len(xy) == expected
-            # the bone outline surrounds the arc's centre-line, base to head
-            bone = next(p for p in ax.patches if p.get_gid() == f"metatarsal:{j + 1}")
-            verts = bone.get_xy()
-            assert verts[:, 0].min() < arcs[j].base_cm[0] + 0.5
-            assert verts[:, 0].max() > arcs[j].head_cm[0] - 0.5
-    finally:
-        plt.close(fig)
+    sol, fig = case24
+    floors = _by_gid(fig, "floor:")
+    assert len(floors) == 5
+    arcs = metatarsal_arcs(params)
+    for j in range(5):
+        ax, line = floors[f"floor:{j + 1}"]
+        x, y = (np.asarray(v, float) for v in line.get_data())
+        # the floor passes through the head contact (x_0j, 0) at theta_j to x_j
+        slope = (y[1] - y[0]) / (x[1] - x[0])
+        assert slope == pytest.approx(math.tan(sol.foot.theta[j]), rel=1e-12)
+        assert np.interp(params.head_x_cm[j], x, y) == pytest.approx(0.0, abs=1e-12)
+        joints = [ln for ln in ax.lines if ln.get_gid() == f"joint:{j + 1}"]
+        xy = {(float(ln.get_xdata()[0]), float(ln.get_ydata()[0])) for ln in joints}
+        assert (params.metatarsal_base_x_cm[j], params.metatarsal_base_y_cm[j]) in xy
+        expected = 1 + sum(j + 1 in jt.rays for jt in params.proximal_joints)
+        assert len(xy) == expected
+        # the bone outline surrounds the arc's centre-line, base to head
+        bone = next(p for p in ax.patches if p.get_gid() == f"metatarsal:{j + 1}")
+        verts = bone.get_xy()
+        assert verts[:, 0].min() < arcs[j].base_cm[0] + 0.5
+        assert verts[:, 0].max() > arcs[j].head_cm[0] - 0.5
 
 
 def test_compare_bilateral_draws_the_pull_in_red(params):
@@ -145,9 +144,25 @@ def test_case3_slack_bands_dashed_and_heel_disc(params):
         plt.close(fig)
 
 
+def test_cli_compare_bilateral_reaches_plot_foot(tmp_path, monkeypatch):
+    import footqp.plotting.foot as pf
+
+    seen = {}
+
+    def fake(sol, path, **kw):
+        seen.update(kw, lifted=sol.lifted_heads, path=path)
+        return path
+
+    monkeypatch.setattr(pf, "plot_foot", fake)
+    out = str(tmp_path / "c.png")
+    assert main(["plot", "foot", "--case", "24", "--compare", "bilateral", "--out", out]) == 0
+    assert seen["compare_bilateral"] is True and seen["lifted"] == (5,) and seen["path"] == out
+    assert seen["title"].startswith("case 24 (Table 1): heel up 10 cm")
+
+
 def test_cli_plot_foot(tmp_path, capsys):
     out = tmp_path / "pics" / "foot.png"
-    assert main(["plot", "foot", "--case", "24", "--compare", "bilateral",
+    assert main(["plot", "foot", "--case", "24", "--beta-deg", "-2", "--heel-height-cm", "10",
                  "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"wrote {out}" in capsys.readouterr().err
@@ -158,3 +173,24 @@ def test_cli_plot_foot(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("footqp: error:") and "beta_deg" in err
     assert not (tmp_path / "g.png").exists()
+
+
+def test_heel_share_drawn_below_and_in_every_side_view(params):
+    import matplotlib.pyplot as plt
+
+    from footqp.loadcase import LoadCase
+
+    sol = footqp.solve(params, LoadCase(heel_load=0.3, beta_deg=2.0, alpha_deg=10.0))
+    fig = foot_figure(sol)
+    try:
+        loads = _by_gid(fig, "load:")
+        assert set(loads) == {"load:heel", *(f"load:head{j}" for j in range(1, 6))}
+        ratio = loads["load:heel"][1].get_radius() ** 2 / loads["load:head5"][1].get_radius() ** 2
+        assert ratio == pytest.approx(0.3 / sol.R[4], rel=1e-12)
+        arrows = [t for ax in fig.axes for t in ax.texts if t.get_gid() == "heel-reaction"]
+        assert len(arrows) == 5
+        tilt = _by_gid(fig, "floor-tilt")["floor-tilt"][1]
+        z, dz = (np.asarray(v, float) for v in tilt.get_data())
+        assert (dz[1] - dz[0]) / (z[1] - z[0]) == pytest.approx(math.tan(math.radians(2.0)))
+    finally:
+        plt.close(fig)

@@ -159,6 +159,14 @@ def _side_view(ax, foot, loads: _Loads, j: int, arc) -> None:
                 arrowprops={"arrowstyle": "-|>", "color": "k", "lw": 1.2}, zorder=5)
     ax.text(-wx - 0.3, yv - wy, "W", fontsize=7, ha="right", va="center")
     ax.plot(xr, 0.0, marker="o", ms=5, color="0.3", zorder=4)
+    if foot.heel_down and abs(loads.R0) > 1e-12:  # the heel reaction, shared by the rays
+        col = _PULL if loads.R0 < 0 else _LOAD
+        tail = (xr, -_ARROW_CM_PER_W * loads.R0) if loads.R0 > 0 else (xr, 0.0)
+        tip = (xr, 0.0) if loads.R0 > 0 else (xr, -_ARROW_CM_PER_W * loads.R0)
+        ax.annotate("", xy=tip, xytext=tail, zorder=6, gid="heel-reaction",
+                    arrowprops={"arrowstyle": "-|>", "color": col, "lw": 1.6,
+                                "mutation_scale": 9})
+        ax.text(xr + 0.4, -1.0, f"R$_0$ = {loads.R0:.3f} W", fontsize=6.5, color=col)
     # aponeurosis band, heel to head
     T = float(loads.T[j])
     slack = (j + 1) in loads.slack or T < 0
@@ -168,7 +176,7 @@ def _side_view(ax, foot, loads: _Loads, j: int, arc) -> None:
             lw=1.0 if slack else 1.0 + 5.0 * max(T, 0.0), zorder=3,
             gid=f"band:{j + 1}:{'slack' if slack else 'taut'}")
     word = "slack" if (j + 1) in loads.slack else ("push!" if T < 0 else "")
-    ax.text((xr + x0) / 2, -0.25, f"T$_{j + 1}$ = {T:.3f} W {word}".rstrip(), fontsize=6.5,
+    ax.text(xr + 0.6 * (x0 - xr), -0.25, f"T$_{j + 1}$ = {T:.3f} W {word}".rstrip(), fontsize=6.5,
             ha="center", va="top", color=color)
     # head reaction: world-vertical arrow at the head contact
     R = float(loads.R[j])
@@ -230,7 +238,7 @@ def _bottom_view(ax, foot, loads: _Loads) -> int:
             text = f"{value:.3f} W"
         ax.add_patch(circ)
         discs += 1
-        ax.annotate(text, (x, z), xytext=(13 if not heel else 0, 0),
+        ax.annotate(text, (x, z), xytext=(13, 0) if not heel else (0, -24),
                     textcoords="offset points", fontsize=6.5, va="center",
                     ha="left" if not heel else "center",
                     color=_PULL if value < 0 else "k", zorder=5)
