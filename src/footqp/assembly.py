@@ -52,15 +52,19 @@ def ray_angles(params: FootParameters, heel_height_cm) -> np.ndarray:
     """
     h = np.asarray(heel_height_cm, dtype=float)
     span = params.head_x_cm - params.heel_x_cm
-    if params.heel_angle_rule == "tan":
-        return np.arctan(h[..., None] / span)
+    # The heel cannot rise above the heel-to-head distance under either rule (the
+    # foot would stand on its heads, vertical); the "tan" rule alone would accept any h.
     if np.any(h >= span.min()):
+        rule = ("sin(theta_j) = h / (x_0j - x_R) < 1" if params.heel_angle_rule == "sin"
+                else "tan rule: theta_j = atan(h / (x_0j - x_R)) < 45 deg")
         raise LoadCaseError(
             "heel_height_cm",
             float(np.max(h)),
             f"must be below the heel-to-head distance {span.min():.3f} cm, the highest "
             f"heel the foot can reach ({rule})",
         )
+    if params.heel_angle_rule == "tan":
+        return np.arctan(h[..., None] / span)
     return np.arcsin(h[..., None] / span)
 
 
@@ -257,13 +261,21 @@ class FootTerms:
     inv_stiffness_diag: np.ndarray
 
 
+class _Memo(dict):
+    """A memo that pickles (and copies) as empty: what it holds is derived, so a
+    parameter set sent to a worker process does not carry it along."""
+
+    def __reduce__(self):
+        return (_Memo, ())
+
+
 def _memo(params: FootParameters) -> dict:
     """Per-instance memo of a parameter set (kept in its ``__dict__``; the set is frozen
     and its arrays read-only, so what is derived from it never goes stale, and
     ``params.replace(...)`` starts a fresh one)."""
     memo = params.__dict__.get("_footqp_memo")
     if memo is None:
-        memo = {}
+        memo = _Memo()
         object.__setattr__(params, "_footqp_memo", memo)
     return memo
 
@@ -511,11 +523,11 @@ def assemble(
         H = G + t.inv_stiffness_diag
         g_t = t.zeros
     else:
+        if h >= t.span_min_cm:  # out of reach under either heel rule
+            ray_angles(params, h)  # raises the LoadCaseError
         if params.heel_angle_rule == "tan":
             theta = np.arctan(h / t.span_cm)
         else:
-            if h >= t.span_min_cm:
-                ray_angles(params, h)  # raises the LoadCaseError
             theta = np.arcsin(h / t.span_cm)
         cos, sin = np.cos(theta), np.sin(theta)
         arm = t.head_x * cos - t.talus_y * sin
