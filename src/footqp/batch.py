@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .assembly import (
+    _memo,
     case_hessians,
     contact_linear,
     floor_offsets,
@@ -295,7 +296,11 @@ def iter_solve_many(
     xR = terms.heel_arm
     k, v = terms.stiffness, terms.windlass
     mode_moment = moment is not None
-    shared_cache: dict[bytes, SharedKKT] = {}
+    # KKT inverses per foot (heel height, alpha), kept with the parameter set across
+    # calls: a foot solved before needs none recomputed (bounded: _FEET_CACHED)
+    shared_cache: dict[bytes, SharedKKT] = _memo(params).setdefault(
+        ("shared_kkt", metatarsals, metatarsal_model, int(n_points), kinematics, mode_moment),
+        {})
     jac_inputs = None
     if jacobian is not None:
         from .sensitivity import parse_batch_inputs

@@ -117,7 +117,11 @@ class SharedKKT:
 
 def _map_table(shared: SharedKKT, bits: int) -> tuple[np.ndarray, np.ndarray]:
     """``(maps, slot)`` for the kernel: the cached inverses stacked, and per active-set
-    code its index in ``maps``, -1 when not computed yet, -2 when singular."""
+    code its index in ``maps``, -1 when not computed yet, -2 when singular.  Rebuilt
+    only when ``shared`` has met new sets (kept on it: a foot's later batches reuse it)."""
+    kept = shared.__dict__.get("_kernel_table")
+    if kept is not None and kept[0] == len(shared._cache):
+        return kept[1], kept[2]
     slot = np.full(1 << bits, -1, np.int64)
     found = [(c, m) for c, m in shared._cache.items() if m is not None]
     for c, m in shared._cache.items():
@@ -127,6 +131,7 @@ def _map_table(shared: SharedKKT, bits: int) -> tuple[np.ndarray, np.ndarray]:
         slot[c] = i
     s = shared.n + shared.me + shared.mi
     maps = (np.stack([m for _, m in found]) if found else np.zeros((0, s, s + shared.n)))
+    shared.__dict__["_kernel_table"] = (len(shared._cache), maps, slot)
     return maps, slot
 
 
