@@ -423,3 +423,23 @@ def test_identify_joint_alpha_study(capsys):
     for n in ("metatarsal_base_5", "calcaneocuboid", "talonavicular"):
         i = names.index(n)
         assert abs(alpha[i] - truth[i]) < 1e-3 * truth[i], n
+
+
+def test_derivative_certificate_fails_on_a_wrong_derivative(monkeypatch):
+    """The linearised-KKT certificate is checked on the returned derivative: a solve
+    that is off by 1e-6 is refused (single and batched), never returned."""
+    import footqp.sensitivity as sens
+    from footqp.errors import SolverError
+
+    true_solve = sens._solve_active
+
+    def off(rows, rhs):
+        out = true_solve(rows, rhs).copy()
+        out[:, 0, :] += 1e-6
+        return out
+
+    monkeypatch.setattr(sens, "_solve_active", off)
+    with pytest.raises(SolverError, match="linearised KKT residual"):
+        jacobian(PARAMS, footqp.LoadCase(alpha_deg=1.0, heel_load=0.2), ["beta_deg"])
+    with pytest.raises(SolverError, match="row 0: linearised KKT residual"):
+        footqp.solve_many(PARAMS, beta_deg=[0.0, 1.0], alpha_deg=1.0, jacobian=["beta_deg"])

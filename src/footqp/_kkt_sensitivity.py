@@ -205,6 +205,40 @@ def _outputs(rows: _Rows, derivs: list[_Deriv], dx: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Largest accepted residual of the linearised KKT system (relative to its scale).
+DERIVATIVE_TOLERANCE = 1e-9
+
+
+def _check_linearised(rows: _Rows, rhs: np.ndarray, sol: np.ndarray, first_row: int = 0):
+    """Certificate of the derivative: ``sol`` satisfies the linearised KKT system.
+
+    Free variables: ``H dx + A'dy + G_I'dz = r`` on their rows; ``A dx = e``;
+    ``G_I dx = 0``; ``dx_B = 0``; ``dz = 0`` off ``I``.  Relative to the scale of
+    the terms, per case; raises :class:`~footqp.errors.SolverError` naming the row.
+    """
+    from .errors import SolverError
+
+    n, me = rows.x.shape[1], rows.A.shape[0]
+    dx, dy, dz = sol[:, :n], sol[:, n:n + me], sol[:, n + me:]
+    stat = rows.P @ dx + rows.A.T @ dy - np.swapaxes(rhs[:, :, :n], 1, 2)
+    if rows.G.shape[0]:
+        stat += rows.G.T @ dz
+    bound = rows.bounds[:, :, None]
+    parts = [np.where(bound, dx, stat), rows.A @ dx - np.swapaxes(rhs[:, :, n:n + me], 1, 2)]
+    if rows.G.shape[0]:
+        parts.append(np.where(rows.ineq[:, :, None], rows.G @ dx, dz))
+    res = np.abs(np.concatenate(parts, axis=1)).max(axis=(1, 2))
+    size_P = np.abs(rows.P).max(axis=(-2, -1))  # scalar (shared foot) or (m,)
+    scale = np.maximum.reduce([np.abs(rhs).max(axis=(1, 2)), np.abs(sol).max(axis=(1, 2)),
+                               size_P * np.abs(dx).max(axis=(1, 2)),
+                               np.full(len(res), 1e-300)])
+    bad = ~(res <= DERIVATIVE_TOLERANCE * scale)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise SolverError("jacobian", f"row {first_row + i}: linearised KKT residual "
+                          f"{res[i] / scale[i]:.1e} (relative) > {DERIVATIVE_TOLERANCE:.0e}")
+
+
 def _solve_active(rows: _Rows, rhs: np.ndarray) -> np.ndarray:
     """Solve the masked KKT systems of the certified active sets: ``(m, s, k)``."""
     n, me = rows.x.shape[1], rows.A.shape[0]
@@ -244,17 +278,16 @@ def _one_sided_ok(rows: _Rows, weak_b, weak_i, rhs: np.ndarray, sol: np.ndarray,
     n, me = rows.x.shape[1], rows.A.shape[0]
     dx, dy, dz = sol[:, :n], sol[:, n:n + me], sol[:, n + me:]
     P = rows.P
-    Hdx = np.einsum("ij,mjk->mik", P, dx) if P.ndim == 2 else np.einsum("mij,mjk->mik", P, dx)
-    dw = Hdx + np.einsum("ei,mek->mik", rows.A, dy) - np.swapaxes(rhs[:, :, :n], 1, 2)
+    dw = P @ dx + rows.A.T @ dy - np.swapaxes(rhs[:, :, :n], 1, 2)
     if rows.G.shape[0]:
-        dw += np.einsum("ei,mek->mik", rows.G, dz)
+        dw += rows.G.T @ dz
     scale = np.maximum(np.abs(sol).max(axis=1), np.abs(rhs).max(axis=2))[:, None, :]
     tol = 1e-9 * np.maximum(scale, 1e-300)
     act = rows.bounds[:, :, None]
     ok = ~weak_b[:, :, None] | np.where(act, sign * dw >= -tol, sign * dx >= -tol)
     ok = ok.all(axis=1)
     if rows.G.shape[0]:
-        Gdx = np.einsum("ei,mik->mek", rows.G, dx)
+        Gdx = rows.G @ dx
         oki = ~weak_i[:, :, None] | np.where(rows.ineq[:, :, None], sign * dz >= -tol,
                                               sign * Gdx <= tol)
         ok &= oki.all(axis=1)

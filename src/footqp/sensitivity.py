@@ -49,6 +49,7 @@ import numpy as np
 from . import _complex_assembly as cx
 from ._kkt_sensitivity import (
     OUTPUTS,
+    _check_linearised,
     _constraint_names,
     _derivative,
     _directional,
@@ -344,6 +345,7 @@ def jacobian(
     weak_b, weak_i = _weak(rows)
     names = _constraint_names(weak_b[0], weak_i[0])
     sol = _solve_active(rows, rhs)
+    _check_linearised(rows, rhs, sol)
     matrix = _outputs(rows, derivs, sol[:, :n, :])[0]
     left = matrix
     if names:
@@ -427,6 +429,7 @@ def batch_jacobian(inputs: list[_Input], rows: _Rows, *, first_row: int = 0) -> 
     derivs = [_derivative(rows, i) for i in inputs]
     rhs = _rhs(rows, derivs)
     sol = _solve_active(rows, rhs)
+    _check_linearised(rows, rhs, sol, first_row)
     matrix = _outputs(rows, derivs, sol[:, :n, :])
     weak_b, weak_i = _weak(rows)
     degenerate = weak_b.any(axis=1) | weak_i.any(axis=1)
