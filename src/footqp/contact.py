@@ -38,18 +38,20 @@ def default_tolerance(polish: bool, accuracy: str | float = "default") -> float:
 
 
 def certify(qp, x, y, z, w, tolerance: float):
-    """``(x, y, z, w, residuals)`` as returned, or ``None`` if the certificate fails.
+    """``((x, y, z, w), residuals)`` as returned, or ``(None, residuals)`` if the
+    certificate fails.
 
     The point is checked as the backend gave it (so a force below zero by more
     than the tolerance is refused, not clipped away), then the tiny negatives
     within the tolerance are clipped (``x >= lb``, ``z, w >= 0``) and the
     certificate is computed again on exactly the data that will be returned.
-    Returns the failed residuals as the last item with ``None`` data when it fails.
     """
     x, y, z, w = (np.asarray(a, dtype=float) for a in (x, y, z, w))
     raw = kkt_residuals(qp, x, y, z, w)
     if not raw.max <= tolerance:
         return None, raw
+    if (x >= qp.lb).all() and (z >= 0).all() and (w >= 0).all():
+        return (x, y, z, w), raw  # nothing to clip: the data checked are the data returned
     x = np.maximum(x, qp.lb)
     z = np.maximum(z, 0.0)
     w = np.maximum(w, 0.0)

@@ -17,6 +17,7 @@ True
 
 from __future__ import annotations
 
+import numba  # a core dependency (footqp.solvers._batch_kernel)
 import numpy as np
 
 from .assembly import AssembledFoot
@@ -140,82 +141,55 @@ class PreparedFoot:
         s = n + me + mi
         rhs_full = np.concatenate((-q, b, h))
         # sign tolerances in the units of each side (scale-invariant, as the certificate)
-        qn = float(np.abs(q).max())
         tp = 1e-13 * max(abs(float(b[0])), abs(float(h[0])) if mi else 0.0)
+        gr = self._g if mi else self._a
+        out = np.empty(s + n)
         bounds, ineq, code = self._bounds, self._ineq, self._code
         for _ in range(self.max_iter):
             mapping, keep = self._entry(code, bounds, ineq)
             if mapping is None:  # dependent active constraints: the general method
                 return self._solve_general(q, b, h, bounds, ineq)
-            out = (rhs_full * keep) @ mapping
-            x = out[:n]
-            grad = out[s:] + q
-            td = 1e-13 * max(qn, float(np.abs(grad).max()))
-            if mi:
-                z = out[n + me : s]
-                slack = h - self._G @ x
-                ni = np.where(ineq, z > td, slack < -tp)
-            else:
-                ni = ineq
-            nb = np.where(bounds, grad > td, x < -tp)
-            if (nb == bounds).all() and (ni == ineq).all():
+            nb = bounds.copy()
+            ni = ineq.copy()
+            if _step(rhs_full, keep, mapping, q, h, gr, mi > 0, n, s, tp, out, nb, ni):
                 break
             bounds, ineq = nb, ni
             code = int(np.dot(np.concatenate((bounds, ineq)), self._weights))
-        else:
-            raise SolverError("active-set (fast)", f"no settled active set in {self.max_iter}")
+        else:  # cycling (e.g. a nearly dependent active set): the general method decides
+            return self._solve_general(q, b, h, bounds, ineq)
+        x = out[:n]
         self._bounds, self._ineq, self._code = bounds, ineq, code
         return self._certify(x, out[n : n + me], out[n + me : s], q, b, h, bounds, ineq)
 
     def _certify(self, x_raw, y, z_raw, q, b, h, bounds, ineq):
         """The certificate of :class:`~footqp.problem.KKTResiduals` on the returned point.
 
-        The terms of :func:`footqp.problem.kkt_residual_arrays`, written out with
-        scalars for this QP's shape (one equality row, at most one inequality row,
-        ``lb = 0``): the batched function costs more than the whole solve here.
-        tests/test_certificates.py checks the two agree.  ``x`` and ``z`` are
-        clipped at 0 only when their negative part is within the tolerance; the
-        gaps and slacks ``w`` are the gradient on the active bounds (clipped at 0,
-        the clipped part counted in the stationarity residual).
+        The terms of :func:`footqp.problem.kkt_residual_arrays`, written out for this
+        QP's shape (one equality row, at most one inequality row, ``lb = 0``) in one
+        compiled loop (:func:`_certificate`): the batched numpy function costs more
+        than the whole solve here.  tests/test_certificates.py checks the two agree.
+        ``x`` and ``z`` are clipped at 0 only when their negative part is within the
+        tolerance; the gaps and slacks ``w`` are the gradient on the active bounds
+        (clipped at 0, the clipped part counted in the stationarity residual).
         """
         tol = self.tolerance
-        tiny = _TINY
-        x = np.maximum(x_raw, 0.0)
+        x = np.empty(self.n)
+        w = np.empty(self.n)
         y0 = float(y[0])
-        g = self._P @ x + q  # P x + q, at the returned x
-        gfull = g + y0 * self._a
-        gz = 0.0
-        z0 = 0.0
-        if self.mi:
-            z0 = float(z_raw[0])
-            gz = max(z0, 0.0)
-            gfull += gz * self._g
-        w = np.where(bounds, np.maximum(gfull, 0.0), 0.0)
-        ax = float(self._a @ x)
-        b0 = float(b[0])
-        sp = max(abs(b0), float(x.max()), abs(ax), tiny)
-        sd = max(float(np.abs(g).max()), float(np.abs(q).max()), abs(y0) * self._amax,
-                 gz * self._gmax, float(w.max()), tiny)
-        primal = abs(ax - b0) / sp
-        dual = float(np.abs(gfull - w).max()) / sd
-        comp = float(np.minimum(w * (1.0 / sd), x * (1.0 / sp)).max())
-        clip = max(-float(x_raw.min()) / sp, 0.0)
-        if self.mi:
-            h0 = float(h[0])
-            gx = float(self._g @ x)
-            sp = max(sp, abs(h0), abs(gx))
-            primal = max(abs(ax - b0), gx - h0, 0.0) / sp
-            comp = max(float(np.minimum(w * (1.0 / sd), x * (1.0 / sp)).max()),
-                       abs(min(gz * self._gmax / sd, (h0 - gx) / sp)))
-            clip = max(-float(x_raw.min()) / sp, -z0 * self._gmax / sd, 0.0)
+        z0 = float(z_raw[0]) if self.mi else 0.0
+        primal, dual, comp, sp, sd, clip = _certificate(
+            x_raw, y0, z0, self.mi > 0, q, float(b[0]), float(h[0]) if self.mi else 0.0,
+            bounds, self._P, self._a, self._g if self.mi else self._a, self._amax,
+            self._gmax, x, w,
+        )
         res = KKTResiduals(primal, dual, comp, sp, sd)
-        if not max(res.max, clip) <= tol:
+        if not max(primal, dual, comp, clip) <= tol:
             raise SolverError(
                 "active-set (fast)", "inaccurate answer",
                 f"relative KKT residuals primal {primal:.1e}, dual {dual:.1e}, "
                 f"complementarity {comp:.1e}, negative part {clip:.1e} > {tol:.0e}",
             )
-        z = np.array([gz]) if self.mi else _EMPTY
+        z = np.array([max(z0, 0.0)]) if self.mi else _EMPTY
         return x, y, z, w, (bounds, ineq), res
 
     def _solve_general(self, q, b, h, bounds, ineq):
@@ -247,3 +221,102 @@ class PreparedFoot:
             solver="active-set (fast)", setup_time=0.0, solve_time=0.0, polish_time=0.0,
             polish_change=0.0, polished=True,
         )
+
+
+@numba.njit(cache=True)
+def _certificate(x_raw, y0, z0, has_ineq, q, b0, h0, bounds, P, a, gr, amax, gmax, x, w):
+    """The certificate's terms for one contact QP point (see ``PreparedFoot._certify``).
+
+    Fills ``x`` (``x_raw`` clipped at 0) and ``w`` (the gradient on the active
+    bounds, clipped at 0); returns ``(primal, dual, complementarity, primal_scale,
+    dual_scale, negative part)``.
+    """
+    n = x_raw.shape[0]
+    tiny = 2.2250738585072014e-308
+    clip = 0.0
+    sp = abs(b0)
+    for i in range(n):
+        xi = x_raw[i]
+        if xi < 0.0:
+            clip = max(clip, -xi)
+            xi = 0.0
+        x[i] = xi
+        sp = max(sp, xi)
+    zc = max(z0, 0.0)
+    ax = 0.0
+    gx = 0.0
+    for i in range(n):
+        ax += a[i] * x[i]
+        gx += gr[i] * x[i]
+    sp = max(sp, abs(ax))
+    if has_ineq:
+        sp = max(sp, abs(h0), abs(gx))
+    sp = max(sp, tiny)
+    sd = max(abs(y0) * amax, zc * gmax)
+    stat = 0.0
+    for i in range(n):
+        gi = q[i]
+        sd = max(sd, abs(gi))
+        for j in range(n):
+            gi += P[i, j] * x[j]
+        sd = max(sd, abs(gi))
+        gf = gi + y0 * a[i]
+        if has_ineq:
+            gf += zc * gr[i]
+        wi = max(gf, 0.0) if bounds[i] else 0.0
+        w[i] = wi
+        sd = max(sd, wi)
+        stat = max(stat, abs(gf - wi))
+    sd = max(sd, tiny)
+    primal = abs(ax - b0)
+    if has_ineq:
+        primal = max(primal, gx - h0)
+    primal /= sp
+    comp = 0.0
+    for i in range(n):
+        comp = max(comp, min(w[i] / sd, x[i] / sp))
+    if has_ineq:
+        comp = max(comp, abs(min(zc * gmax / sd, (h0 - gx) / sp)))
+    clip = clip / sp
+    if has_ineq:
+        clip = max(clip, -z0 * gmax / sd)
+    dual = stat / sd
+    return primal, dual, comp, sp, sd, clip
+
+
+@numba.njit(cache=True)
+def _step(rhs, keep, mapping, q, h, gr, has_ineq, n, s, tp, out, nb, ni):
+    """One active-set step: ``out = (rhs * keep) @ mapping`` (``[x, y, z, grad - q]``),
+    then the sign tests of :mod:`footqp.solvers.active_set` (dual tolerance ``1e-13``
+    times the gradient's scale, primal ``tp``).  Updates ``nb``, ``ni`` in place;
+    returns whether the set is settled."""
+    m = out.shape[0]
+    k = rhs.shape[0]
+    for j in range(m):
+        acc = 0.0
+        for i in range(k):
+            acc += rhs[i] * keep[i] * mapping[i, j]
+        out[j] = acc
+    gscale = 0.0
+    for i in range(n):
+        gscale = max(gscale, abs(q[i]), abs(out[s + i] + q[i]))
+    td = 1e-13 * gscale
+    settled = True
+    for i in range(n):
+        if nb[i]:
+            new = out[s + i] + q[i] > td
+        else:
+            new = out[i] < -tp
+        if new != nb[i]:
+            settled = False
+            nb[i] = new
+    if has_ineq:
+        gx = 0.0
+        for i in range(n):
+            gx += gr[i] * out[i]
+        z = out[s - 1]
+        new = z > td if ni[0] else h[0] - gx < -tp
+        if new != ni[0]:
+            settled = False
+            ni[0] = new
+    return settled

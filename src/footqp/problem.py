@@ -364,42 +364,38 @@ def kkt_residual_arrays(A, G, b, h, lb, q, x, y, z, w, g):
     writes the same terms out for one point, tested to agree).
     """
     x = np.asarray(x, float)
-    N = x.shape[0]
+    N, n = x.shape
+    me, mi = A.shape[-2], G.shape[-2]
 
-    def mv(M, v):  # rows of M @ v
-        return v @ M.T if M.ndim == 2 else np.einsum("kij,kj->ki", M, v)
+    def rows(a, k):  # (N, k) view of per-row or shared data
+        a = np.asarray(a, float)
+        return a if a.shape == (N, k) else np.broadcast_to(a, (N, k))
 
-    def mtv(M, v):  # rows of M' @ v
-        return v @ M if M.ndim == 2 else np.einsum("kij,ki->kj", M, v)
-
-    def inf(a):  # row-wise infinity norm, (N,)
-        a = np.abs(np.asarray(a, float))
-        return np.broadcast_to(a.max(axis=-1, initial=0.0), (N,))
-
-    Ax, Gx = mv(A, x), mv(G, x)
-    cA, cG = mtv(A, y), mtv(G, z)
-    gnorm = np.abs(G).max(axis=-1, initial=0.0)  # |G_j|, (mi,) or (N, mi)
-    sp = np.maximum.reduce([inf(b), inf(h), inf(lb), inf(x), inf(Ax), inf(Gx),
-                            np.full(N, _TINY)])
-    sd = np.maximum.reduce([inf(g), inf(q), inf(cA), inf(cG), inf(w), np.full(N, _TINY)])
+    b, h, lb, q = rows(b, me), rows(h, mi), rows(lb, n), rows(q, n)
+    if A.ndim == 2 and G.ndim == 2:
+        Ax, Gx = x @ A.T, x @ G.T
+        cA, cG = y @ A, z @ G
+    else:
+        A = np.broadcast_to(A, (N, me, n))
+        G = np.broadcast_to(G, (N, mi, n))
+        Ax, Gx = np.einsum("kij,kj->ki", A, x), np.einsum("kij,kj->ki", G, x)
+        cA, cG = np.einsum("kij,ki->kj", A, y), np.einsum("kij,ki->kj", G, z)
+    zn = z * np.abs(G).max(axis=-1, initial=0.0)  # |G_j| z_j, in the gradient's units
+    cat = np.concatenate
+    sp = np.maximum(np.abs(cat([b, h, lb, x, Ax, Gx], axis=1)).max(axis=1), _TINY)
+    sd = np.maximum(np.abs(cat([g, q, cA, cG, w], axis=1)).max(axis=1), _TINY)
     slack = h - Gx
     gap = x - lb
     spc, sdc = sp[:, None], sd[:, None]
-    zn = z * gnorm
-    primal = np.maximum.reduce([
-        inf(Ax - b), np.maximum(-slack, 0.0).max(axis=1, initial=0.0),
-        np.maximum(-gap, 0.0).max(axis=1, initial=0.0)]) / sp
-    dual = np.maximum.reduce([
-        inf(g + cA + cG - w), np.maximum(-w, 0.0).max(axis=1, initial=0.0),
-        np.maximum(-zn, 0.0).max(axis=1, initial=0.0)]) / sd
-    comp = np.maximum(
-        np.abs(np.minimum(w / sdc, gap / spc)).max(axis=1, initial=0.0),
-        np.abs(np.minimum(zn / sdc, slack / spc)).max(axis=1, initial=0.0),
-    )
-    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(w).all(axis=1)
-            & np.isfinite(y).all(axis=1) & np.isfinite(z).all(axis=1))
-    if bad.any():  # a non-finite point certifies nothing
-        primal = np.where(bad, np.inf, primal)
+    primal = np.maximum(cat([np.abs(Ax - b), -slack, -gap], axis=1).max(axis=1, initial=0.0),
+                        0.0) / sp
+    dual = np.maximum(cat([np.abs(g + cA + cG - w), -w, -zn], axis=1).max(axis=1, initial=0.0),
+                      0.0) / sd
+    comp = np.abs(cat([np.minimum(w / sdc, gap / spc), np.minimum(zn / sdc, slack / spc)],
+                      axis=1)).max(axis=1, initial=0.0)
+    finite = np.isfinite(primal) & np.isfinite(dual) & np.isfinite(comp)
+    if not finite.all():  # a non-finite point certifies nothing
+        primal = np.where(finite, primal, np.inf)
     return primal, dual, comp, sp, sd
 
 
@@ -409,7 +405,7 @@ def kkt_residuals(
     """The certificate of ``(x, y, z, w)`` for ``qp`` (see :class:`KKTResiduals`)."""
     x = np.asarray(x, float).reshape(1, qp.n)
     p, d, c, sp, sd = kkt_residual_arrays(
-        qp.A, qp.G, qp.b, qp.h, qp.lb, qp.q, x,
+        qp.A, qp.G, qp.b[None], qp.h[None], qp.lb[None], qp.q[None], x,
         np.asarray(y, float).reshape(1, qp.m_eq), np.asarray(z, float).reshape(1, qp.m_in),
         np.asarray(w, float).reshape(1, qp.n), x @ qp.P.T + qp.q,
     )

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import sys
 from dataclasses import dataclass
 
 from ..errors import SolverNotAvailableError
@@ -53,7 +54,9 @@ class SolverInfo:
 
     @property
     def installed(self) -> bool:
-        return all(importlib.util.find_spec(p) is not None for p in self.requires)
+        # an imported package is installed (find_spec stats the disk: ~0.1 ms a name)
+        return all(p in sys.modules or importlib.util.find_spec(p) is not None
+                   for p in self.requires)
 
 
 #: qpsolvers' solver name -> the Python package that provides it.

@@ -109,12 +109,18 @@ def lemke(
     tie_tol
         Relative tolerance under which ratios count as tied.
     """
-    M = np.asarray(lcp.M, dtype=float)
-    q = np.asarray(lcp.q, dtype=float)
-    k = q.shape[0]
+    M0 = np.asarray(lcp.M, dtype=float)
+    q0 = np.asarray(lcp.q, dtype=float)
+    k = q0.shape[0]
+    # Symmetric equilibration z = D z~ (D M D, D q: the same LCP, complementarity
+    # kept, copositivity too), so the pivot and tie tolerances are relative to the
+    # data whatever its units (a Hessian of 1e-12 or 1e12).
+    D = _equilibrate(M0)
+    M = D[:, None] * M0 * D[None, :]
+    q = D * q0
     if max_iterations is None:
         max_iterations = 50 * (k + 1)
-    if k == 0 or np.all(q >= 0):
+    if k == 0 or np.all(q0 >= 0):
         return LemkeResult(np.zeros(k), True, "solved (q >= 0: trivial solution)", 0,
                            np.arange(k))
 
@@ -186,7 +192,21 @@ def lemke(
         vb = T[:, -1].copy()  # ill-conditioned basis: keep the tableau values
     v = np.zeros(2 * k)
     v[basis] = np.maximum(vb, 0.0)
-    return LemkeResult(v[k:], True, status, iterations, basis.copy())
+    return LemkeResult(D * v[k:], True, status, iterations, basis.copy())
+
+
+def _equilibrate(M: np.ndarray, sweeps: int = 10) -> np.ndarray:
+    """Positive ``D`` with the rows and columns of ``D M D`` near unit infinity norm (Ruiz,
+    symmetric), rounded to powers of two (the scaling then adds no rounding)."""
+    D = np.ones(M.shape[0])
+    for _ in range(sweeps):
+        S = np.abs(D[:, None] * M * D[None, :])
+        r = np.maximum(S.max(axis=1, initial=0.0), S.max(axis=0, initial=0.0))
+        r = np.where(r > 0, r, 1.0)
+        if np.all(np.abs(r - 1.0) <= 0.5):
+            break
+        D = D / np.sqrt(r)
+    return np.exp2(np.round(np.log2(D)))
 
 
 def solve(
