@@ -351,10 +351,16 @@ def _cone(rows: _Rows, weak_b, weak_i, r_e: np.ndarray) -> np.ndarray:
             viol = max(viol, -dw[j] if b[j] else -dx[j])
         for j in wi:
             viol = max(viol, -dz[j] if i[j] else (rows.G[j] @ dx))
-        if viol < best_violation:
-            best, best_violation = sol, viol
-        if viol <= 1e-10 * scale:
+        size = max(scale, np.abs(sol).max())
+        if viol / size < best_violation:
+            best, best_violation = sol, viol / size
+        if viol <= 1e-10 * size:
             break
+    if best is None or not best_violation <= 1e-8:
+        from .errors import SolverError
+
+        raise SolverError("jacobian", "no choice of the weakly active constraints satisfies "
+                          f"the critical cone's KKT signs (violation {best_violation:.1e})")
     return best
 
 
