@@ -145,6 +145,9 @@ def test_out_equal_to_the_input_is_refused(capsys, here):
                    word="would destroy the input")
     _fails_cleanly(capsys, here, ["sweep", "--cases", "in.csv", "--out", "./in.csv"],
                    word="would destroy the input")
+    os.symlink("in.csv", here / "link.csv")
+    _fails_cleanly(capsys, here, ["sweep", "--cases", "in.csv", "--out", "link.csv"],
+                   word="would destroy the input")
 
 
 def test_out_equal_to_the_parameter_file_is_refused(capsys, here):
@@ -155,6 +158,10 @@ def test_out_equal_to_the_parameter_file_is_refused(capsys, here):
     _fails_cleanly(capsys, here, ["sweep", "--beta-deg", "0", "--alpha-deg", "10", "--params",
                                   "p.toml", "--format", "csv", "--out", "p.toml"],
                    word="is an input of this sweep")
+    os.replace(here / "p.toml", here / "o.csv.partial")  # a failed run would replace it
+    _fails_cleanly(capsys, here, ["sweep", "--beta-deg", "0,50", "--alpha-deg", "10",
+                                  "--params", "o.csv.partial", "--out", "o.csv"],
+                   word="its .partial file")
 
 
 def test_unreachable_scheduler_creates_no_file(capsys, here, monkeypatch):

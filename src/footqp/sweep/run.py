@@ -30,7 +30,7 @@ from .dask_ import check_scheduler, check_workers, dask_client, run_distributed
 from .dataset import Dataset, is_dataset_target, solve_and_write
 from .errors import SweepError, SweepInterrupted
 from .tables import PARQUET_HINT, table_format
-from .writers import TableWriter, check_target
+from .writers import TableWriter, check_target, partial_path
 
 __all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_ROWS", "MAX_CHUNK", "PLOT_SUFFIXES", "SweepSummary",
            "run_sweep"]
@@ -287,6 +287,9 @@ def run_sweep(
             if _same_file(out, p):
                 raise SweepError(f"output {os.fspath(out)!r} is an input of this sweep "
                                  f"({p!r}): writing it would destroy the input")
+            if _same_file(partial_path(os.fspath(out).rstrip("/" + os.sep)), p):
+                raise SweepError(f"output {os.fspath(out)!r}: its .partial file {p!r} is an "
+                                 "input of this sweep (a failed run would replace it)")
     if plot is not None:
         if os.path.splitext(os.fspath(plot))[1].lower() not in PLOT_SUFFIXES:
             raise SweepError(f"plot {os.fspath(plot)!r}: the plot is written as "
