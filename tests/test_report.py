@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import io
+import re
 import shutil
 import subprocess
 from html.parser import HTMLParser
@@ -156,22 +157,24 @@ def test_report_renders_in_headless_chromium(tmp_path, html_text):
     import matplotlib.image as mpimg
 
     page = tmp_path / "report.html"
-    page.write_text(html_text, encoding="utf-8")
+    # a control: one broken image appended at the end must be the only one seen broken
+    broken = '<img id="control" src="data:image/png;base64,iVBORw0KGgoAAAAbroken" alt="x">'
+    page.write_text(html_text.replace("</body>", broken + "</body>"), encoding="utf-8")
     shot = tmp_path / "shot.png"
     base = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
             "--disable-dev-shm-usage"]
-    subprocess.run([*base, f"--screenshot={shot}", "--window-size=1280,2400",
-                    page.as_uri()], check=True, capture_output=True, timeout=120)
+    # one launch: the screenshot, and the DOM after the page's 'load' handler has run
+    dom = subprocess.run([*base, f"--screenshot={shot}", "--window-size=1280,2400",
+                          "--dump-dom", page.as_uri()],
+                         check=True, capture_output=True, timeout=120, text=True).stdout
     pixels = mpimg.imread(shot)[..., :3]
     assert pixels.shape[:2] == (2400, 1280)
     ink = (pixels < 0.9).any(axis=-1).mean()  # share of pixels that are not white
     assert 0.02 < ink < 0.9
     assert len(np.unique((pixels * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 50
-    dom = subprocess.run([*base, "--dump-dom", page.as_uri()],  # the DOM after 'load'
-
-                         check=True, capture_output=True, timeout=120, text=True).stdout
-    assert 'data-images="6"' in dom and 'data-broken-images="0"' in dom
-    assert dom.count('data-decoded="yes"') == 6 and 'data-decoded="no"' not in dom
+    assert 'data-images="7"' in dom and 'data-broken-images="1"' in dom
+    assert dom.count('data-decoded="yes"') == 6 and dom.count('data-decoded="no"') == 1
+    assert re.search(r'<img id="control"[^>]*data-decoded="no"', dom)
 
 
 def test_cli_report(tmp_path, capsys, monkeypatch, report):
