@@ -443,3 +443,15 @@ def test_derivative_certificate_fails_on_a_wrong_derivative(monkeypatch):
         jacobian(PARAMS, footqp.LoadCase(alpha_deg=1.0, heel_load=0.2), ["beta_deg"])
     with pytest.raises(SolverError, match="row 0: linearised KKT residual"):
         footqp.solve_many(PARAMS, beta_deg=[0.0, 1.0], alpha_deg=1.0, jacobian=["beta_deg"])
+
+
+@pytest.mark.parametrize("kinematics", ["paper", "exact"])
+def test_heel_height_from_the_floor_is_a_right_derivative(kinematics):
+    case = footqp.LoadCase(alpha_deg=3.0, beta_deg=1.0, kinematics=kinematics)  # heel down
+    jac = jacobian(PARAMS, case, ["heel_height_cm"], solver=SOLVER)
+    y0, _ = _outputs(PARAMS, case)
+    d = [(_outputs(PARAMS, case.replace(heel_height_cm=t, heel_load=None))[0] - y0) / t
+         for t in (2e-4, 1e-4)]
+    fd = 2 * d[1] - d[0]  # Richardson: O(t^2)
+    scale = np.abs(jac.matrix[:, 0]).max()
+    assert scale > 0 and np.abs(fd - jac.matrix[:, 0]).max() <= 1e-6 * scale
