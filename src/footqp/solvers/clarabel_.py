@@ -13,6 +13,7 @@ so Clarabel's ``z`` is directly ``(y, z, w)`` in footqp's convention
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -45,14 +46,25 @@ class _CSC:
         self.shape = shape
 
 
+@functools.lru_cache(maxsize=8)
+def _upper_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rows, cols, indptr)`` of the full upper triangle of an ``n x n`` matrix in CSC
+    order (a constant per ``n``, read-only)."""
+    cols, rows = np.tril_indices(n)  # column-major order of the upper triangle
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.arange(1, n + 1), out=indptr[1:])
+    out = (rows.astype(np.int64), cols.astype(np.int64), indptr)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 def _upper_csc(P: np.ndarray) -> _CSC:
     """The upper triangle of ``P``, every entry stored (these problems are small and
     dense: a sparsity search costs more than it saves)."""
     n = P.shape[0]
-    cols, rows = np.tril_indices(n)  # column-major order of the upper triangle
-    indptr = np.zeros(n + 1, np.int64)
-    np.cumsum(np.arange(1, n + 1), out=indptr[1:])
-    return _CSC(P[rows, cols], rows.astype(np.int64), indptr, (n, n))
+    rows, cols, indptr = _upper_pattern(n)
+    return _CSC(P[rows, cols], rows, indptr, (n, n))
 
 
 def _constraint_csc(M: np.ndarray) -> _CSC:

@@ -78,8 +78,9 @@ def scale_qp(
 
 def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
     n, me, mi = qp.n, qp.m_eq, qp.m_in
-    P, A, G = np.array(qp.P), np.array(qp.A), np.array(qp.G)
+    P, A, G = qp.P, qp.A, qp.G  # read-only: never modified here
     D, E, F = np.ones(n), np.ones(me), np.ones(mi)
+    Ps = None  # D P D, kept when D is final
     if method == "hessian":
         # For a positive semidefinite P the Jacobi scaling 1/sqrt(diag P) is already
         # a fixed point of Ruiz's iteration (|P_ij| <= sqrt(P_ii P_jj): unit diagonal,
@@ -87,11 +88,15 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
         diag = np.diag(P)
         D = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
         for _ in range(iterations):
-            col = np.max(np.abs(D[:, None] * P * D[None, :]), axis=0)
+            Ps = D[:, None] * P * D[None, :]
+            col = np.max(np.abs(Ps), axis=0)
             if np.all(np.abs(col - 1.0) <= 1e-12) or not np.any(col):
                 break
             D = D / np.sqrt(np.where(col > 0, col, 1.0))
-        D = np.clip(D, 1e-4, 1e4)
+            Ps = None
+        clipped = np.clip(D, 1e-4, 1e4)
+        if Ps is None or not np.array_equal(clipped, D):
+            D, Ps = clipped, None
         # Constraint rows get half a Ruiz step (1/sqrt of their norm), not unit
         # norm: with unit-norm rows Clarabel stalled (MaxIterations) on 3 of the
         # 1000 population problems of footqp.testsets; with half a step on none.
@@ -118,7 +123,9 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
         if mi:
             r = np.max(np.abs(Gs), axis=1)
             F = F / np.sqrt(np.where(r > 0, r, 1.0))
-    Ps = D[:, None] * P * D[None, :]
+        Ps = None
+    if Ps is None:
+        Ps = D[:, None] * P * D[None, :]
     qs = D * qp.q
     c = 1.0 / max(1.0, float(np.mean(np.max(np.abs(Ps), axis=0))), float(np.abs(qs).max()))
     scaled = _derived_qp(
