@@ -107,6 +107,9 @@ class _Html:
         return "\n".join([*self.out, "</body></html>\n"])
 
 
+_MD_MARKS = {"d1": " ¹", "d2": " ²", "d3": " ³"}
+
+
 class _Markdown:
     def __init__(self, title: str):
         self.out: list[str] = []
@@ -122,8 +125,9 @@ class _Markdown:
 
     def table(self, header, rows, *, ident=None, left=0) -> None:
         def cell(c):
-            text = c[0] if isinstance(c, tuple) else c
-            return str(text).replace("|", "\\|")
+            text, cls = (c[0], c[1]) if isinstance(c, tuple) else (c, None)
+            mark = _MD_MARKS.get(cls, "")  # Markdown has no colours: marks instead
+            return (str(text) + mark).replace("|", "\\|")
 
         lines = ["| " + " | ".join(header) + " |",
                  "|" + "|".join("---" if k < left else "---:" for k in range(len(header))) + "|"]
@@ -204,8 +208,9 @@ def _content(w, r: dict[str, Any]) -> None:
     w.p(f"The paper's bilateral method (eq. 21), paper kinematics, printed bone compliances. "
         f"Largest differences over the {len(r['table1'])} cases: max |ΔT| = {m['dT']:.5f} "
         f"(case {m['dT_case']}), max |ΔM| = {m['dM']:.5f} (case {m['dM_case']}); Table 1 "
-        f"prints 3 decimals. Computed cells are coloured by |computed − printed|: "
-        f"green < 5e-4, yellow < 1e-3, orange < 1e-2, red ≥ 1e-2 (hover for the difference). "
+        f"prints 3 decimals. Computed cells are coloured by |computed − printed| (in Markdown: "
+        f"marked ¹, ², ³): green < 5e-4, yellow¹ < 1e-3, orange² < 1e-2, red³ ≥ 1e-2 (in HTML, "
+        f"hover for the difference). "
         f"Not physical (R or T < 0): cases {_cases(m['invalid'])}.")
     header = ["case", "heel (cm)", "metatarsals", "α (deg per W L)", "β (deg)"]
     header += [f"{c} printed / computed" for c in ("T1", "T2", "T3", "T4", "T5", "M")]
