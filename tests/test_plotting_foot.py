@@ -157,7 +157,7 @@ def test_cli_compare_bilateral_reaches_plot_foot(tmp_path, monkeypatch):
     out = str(tmp_path / "c.png")
     assert main(["plot", "foot", "--case", "24", "--compare", "bilateral", "--out", out]) == 0
     assert seen["compare_bilateral"] is True and seen["lifted"] == (5,) and seen["path"] == out
-    assert seen["title"].startswith("case 24 (Table 1): heel up 10 cm")
+    assert seen["title"].startswith("case 24 of Table 1: heel up 10 cm")
 
 
 def test_cli_plot_foot(tmp_path, capsys):

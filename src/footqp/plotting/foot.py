@@ -68,9 +68,12 @@ class _Loads:
 
 
 def _contact_loads(sol) -> _Loads:
+    r0 = float(sol.R0)
+    if getattr(sol, "heel_unloaded", False):  # M prescribed: R0 = 1 - sum R, 0 to rounding
+        r0 = 0.0
     return _Loads(
         title=f"contact solution ({sol.solver})",
-        R=np.asarray(sol.R, float), T=np.asarray(sol.T, float), R0=float(sol.R0),
+        R=np.asarray(sol.R, float), T=np.asarray(sol.T, float), R0=r0,
         M=float(sol.M), gap_cm=np.asarray(sol.gap_cm, float),
         slack=tuple(sol.slack_bands), lifted=tuple(sol.lifted_heads),
     )
