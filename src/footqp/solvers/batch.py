@@ -185,10 +185,14 @@ def solve_batch(
     iterations = np.zeros(N, np.int32)
     status = np.zeros(N, np.int8)
     need = np.zeros(N, np.int64)
-    P3, A3, G3 = (M if M.ndim == 3 else M[None] for M in (P, A, G))
-    q, b, h = (np.ascontiguousarray(v) for v in (q, b, h))
+    # C-contiguous, writable float arrays only: one compiled signature of the kernel
+    # (numba compiles, and caches, one version per layout and read-only flag)
+    P3, A3, G3, q, b, h = (np.require(M, float, ["C", "W"]) for M in (
+        P if P.ndim == 3 else P[None], A if A.ndim == 3 else A[None],
+        G if G.ndim == 3 else G[None], q, b, h))
+    bounds, ineq = np.require(bounds, bool, ["C", "W"]), np.require(ineq, bool, ["C", "W"])
     rows = np.arange(N)
-    tol = np.ascontiguousarray(tol_all[:, 0])
+    tol = np.require(tol_all[:, 0], float, ["C", "W"])
     if is_shared:
         # One inverse per active set met (SharedKKT, numpy); the kernel stops a row at
         # a set not in the table yet, the missing inverses are added, the rows resume.
