@@ -52,9 +52,9 @@ def _register_plot(sub) -> None:
     _add_params_and_solver(f)
     f.add_argument("--compare", choices=("bilateral",),
                    help="'bilateral': draw the paper's signs-ignored solution (eq. 21) beside "
-                   "the contact one")
+                   "the contact one (default: the contact solution alone)")
     f.add_argument("--out", required=True, type=_png_path, metavar="FILE.png",
-                   help="the PNG to write")
+                   help="the PNG to write (required, no default; folders are made)")
     f.set_defaults(func=_cmd_plot_foot)
 
 
