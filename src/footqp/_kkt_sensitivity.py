@@ -87,10 +87,25 @@ def _moment_row(x0, xR):
     return np.concatenate([x0 - xR, np.zeros(N_RAYS, dtype=np.result_type(x0, xR))])[None, :]
 
 
+def real_terms(params: FootParameters) -> dict:
+    """``{"values": real numeric fields, "units": unit joint terms}`` of ``params``,
+    computed once and kept on the (immutable) parameter object, so repeated Jacobians
+    of one foot (an optimiser's iterations) skip rebuilding them."""
+    memo = params.__dict__.get("_footqp_sensitivity")
+    if memo is None:
+        values = {k: v.real.copy() for k, v in cx.numeric_values(params).items()}
+        for v in values.values():
+            v.setflags(write=False)
+        units = cx._joint_units(values, params, params.foot_length_cm)
+        units.setflags(write=False)
+        memo = {"values": values, "units": units}
+        object.__setattr__(params, "_footqp_sensitivity", memo)
+    return memo
+
+
 def _units(rows: _Rows) -> np.ndarray:
     if rows.units is None:
-        v = {k: val.real for k, val in cx.numeric_values(rows.params).items()}
-        rows.units = cx._joint_units(v, rows.params, rows.params.foot_length_cm)
+        rows.units = real_terms(rows.params)["units"]
     return rows.units
 
 
@@ -103,7 +118,7 @@ def _complex_step(rows: _Rows, inp: _Input) -> _Deriv:
         eps = _STEP
         h = h + 1j * eps
         if rows.foot is None:  # the foot's own terms are real: only the rows are stepped
-            v = {k: val.real for k, val in cx.numeric_values(p).items()}
+            v = real_terms(p)["values"]
             rows.foot = cx.foot_level(v, p, rows.metatarsals, rows.metatarsal_model,
                                       rows.n_points, units=_units(rows))
         F = rows.foot

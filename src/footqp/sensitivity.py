@@ -46,7 +46,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _complex_assembly as cx
 from ._kkt_sensitivity import (
     OUTPUTS,
     _check_linearised,
@@ -60,6 +59,7 @@ from ._kkt_sensitivity import (
     _Rows,
     _solve_active,
     _weak,
+    real_terms,
 )
 from .assembly import AssembledFoot, assemble
 from .compliance import DEFAULT_QUADRATURE_POINTS, joint_alphas
@@ -77,7 +77,7 @@ class JacobianError(FootqpError, ValueError):
 
 # ------------------------------------------------------------------ input names
 def _param_fields(params: FootParameters) -> dict[str, tuple[int, ...]]:
-    return {k: np.shape(v) for k, v in cx.numeric_values(params).items()}
+    return {k: np.shape(v) for k, v in real_terms(params)["values"].items()}
 
 
 def valid_inputs(params: FootParameters, case: LoadCase | None = None) -> list[str]:
