@@ -126,6 +126,32 @@ def test_verdicts_do_not_depend_on_the_scale_of_the_energy(feet):
             assert np.abs(res.x[0] - sol.x).max() <= 1e-9 and res.residual[0] <= EXACT, k
 
 
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(number=st.integers(1, 28), u=st.floats(-8, 8), beta=st.floats(-10, 10))
+def test_random_scalings_of_real_foot_qps(foot_params, number, u, beta):
+    """Any scale of the energy (not only powers of ten): the same forces, certified, from
+    the exact paths (active set, Lemke, the fast path, the batched solver); the polished
+    default backend gives them too, or refuses (Clarabel's own iteration is not scale
+    invariant: case 17 at 1e5 stops at MaxIterations), never a wrong number."""
+    case = paper_case(number).replace(beta_deg=beta)
+    foot = footqp.assemble(foot_params, case)
+    ref = footqp.solve(foot, solver="active-set")
+    s = 10.0 ** u
+    sf = _scaled(foot, s)
+    sols = [footqp.solve(sf, solver="active-set"), footqp.solve(sf, solver="lemke"),
+            PreparedFoot(sf).solve()]
+    try:
+        sols.append(footqp.solve(sf))
+    except SolverError:
+        pass
+    for sol in sols:
+        assert np.abs(sol.x - ref.x).max() <= 1e-9 and sol.residuals.max <= EXACT
+    qp = sf.contact_problem
+    res = solve_batch(qp.P, qp.q[None], qp.A, qp.b[None], qp.G, qp.h[None])
+    assert np.abs(res.x[0] - ref.x).max() <= 1e-9 and res.residual[0] <= EXACT
+
+
 def test_scs_equal_split_is_rejected(foot_params):
     """Issue 7 item 4: SCS unpolished, unscaled, gives R = 0.2 on every head (exact 0.168,
     0.114, 0.147, 0.228, 0.343) with an absolute residual of 1.2e-7."""

@@ -267,9 +267,10 @@ class ContactSolution:
         """A readable table of the solution."""
         lines = [
             f"{self.foot.case.describe()}",
-            f"solver {self.solver}: {self.status}; KKT residuals primal "
-            f"{self.residuals.primal:.1e}, dual {self.residuals.dual:.1e}, "
-            f"complementarity {self.residuals.complementarity:.1e}",
+            f"solver {self.solver}: {self.status}"
+            + (f" ({self.raw_status})" if self.raw_status not in ("", self.status) else "")
+            + f"; relative KKT residuals primal {self.residuals.primal:.1e}, dual "
+            f"{self.residuals.dual:.1e}, complementarity {self.residuals.complementarity:.1e}",
             "  ray        R        T   gap (cm) slack (cm)",
         ]
         for j in range(N_RAYS):

@@ -22,18 +22,27 @@ __all__ = ["detect_active_set", "polish", "recover_multipliers"]
 def detect_active_set(
     qp: QuadraticProgram, result: SolverResult, threshold: float = 1e-7
 ) -> ActiveSet:
-    """The active set an approximate answer points to."""
+    """The active set an approximate answer points to (``threshold``: relative to the
+    primal scale, where the backend gives no multipliers)."""
     x = result.x
     gap = x - qp.lb
     slack = qp.h - qp.G @ x
+    # multipliers and distances compared in the certificate's units (each divided by its
+    # own scale), so the guess does not change when P and q are rescaled
+    tiny = np.finfo(float).tiny
+    sp = max(qp.primal_data_scale, float(np.abs(x).max(initial=0.0)), tiny)
     if result.w is not None:
-        bounds = result.w > gap
+        sd = max(float(np.abs(result.w).max(initial=0.0)),
+                 float(np.abs(qp.P @ x + qp.q).max(initial=0.0)), tiny)
+        bounds = result.w / sd > gap / sp
     else:
-        bounds = gap < threshold
+        bounds = gap < threshold * sp
     if result.z is not None and qp.m_in:
-        ineq = result.z > slack
+        sd = max(float(np.abs(qp.G.T @ result.z).max(initial=0.0)),
+                 float(np.abs(qp.P @ x + qp.q).max(initial=0.0)), tiny)
+        ineq = result.z * np.abs(qp.G).max(axis=1) / sd > slack / sp
     else:
-        ineq = slack < threshold
+        ineq = slack < threshold * sp
     return np.asarray(bounds, bool), np.asarray(ineq, bool)
 
 
