@@ -455,3 +455,16 @@ def test_heel_height_from_the_floor_is_a_right_derivative(kinematics):
     fd = 2 * d[1] - d[0]  # Richardson: O(t^2)
     scale = np.abs(jac.matrix[:, 0]).max()
     assert scale > 0 and np.abs(fd - jac.matrix[:, 0]).max() <= 1e-6 * scale
+
+
+def test_tan_heel_rule_and_given_aponeurosis_lengths():
+    """The other heel-angle rule and explicit l_pj (the complex step's other branches)."""
+    params = PARAMS.replace(heel_angle_rule="tan",
+                            aponeurosis_length_cm=[17.0, 18.0, 17.0, 16.0, 15.0])
+    case = footqp.LoadCase(heel_height_cm=6.0, alpha_deg=3.0, beta_deg=1.0, kinematics="exact")
+    names = ["heel_height_cm", "params:heel_x_cm", "params:aponeurosis_length_cm[2]"]
+    jac = jacobian(params, case, names, solver=SOLVER)
+    for k, name in enumerate(names):
+        fd, same = _central(params, case, name)
+        assert same
+        assert np.abs(fd - jac.matrix[:, k]).max() <= 1e-6 * np.abs(jac.matrix[:, k]).max()
