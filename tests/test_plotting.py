@@ -162,6 +162,15 @@ def test_sweep_more_inputs_fall_back_to_curves(tmp_path, params):
         assert ax.get_xlabel() == "floor tilt β (deg; + supination)"
     finally:
         plt.close(fig)
+    # two inputs, but only two values of alpha: curves per value, not a 2-row heat map
+    run_sweep(params, grid_table(beta_deg="-2:2:0.5", alpha_deg="1,10"), out=tmp_path / "a.csv")
+    fig = sweep_figure(tmp_path / "a.csv", "beta_deg")
+    try:
+        (ax,) = fig.axes
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert "α = 1 deg per W L" in labels and "α = 10 deg per W L" in labels
+    finally:
+        plt.close(fig)
 
 
 def test_run_sweep_hands_the_plot_forces_and_gaps(tmp_path, params, monkeypatch):

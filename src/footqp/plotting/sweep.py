@@ -61,6 +61,8 @@ _SHORT = {
 _UNIT = {"heel_height_cm": " cm", "beta_deg": "°", "alpha_deg": " deg per W L",
          "heel_load": " W", "moment": " W L"}
 _HEAD_COLORS = tuple(f"C{j}" for j in range(N_RAYS))
+#: Fewest values on each axis of a 2-D sweep drawn as heat maps.
+_MIN_GRID = 4
 
 
 def _error(message: str) -> Exception:
@@ -297,7 +299,8 @@ def _grid(cols, x_column, y_column, rows):
         return None
     xs, ix = np.unique(x, return_inverse=True)
     ys, iy = np.unique(y, return_inverse=True)
-    if xs.size * ys.size != rows.size or xs.size < 2 or ys.size < 2:
+    # a heat map needs a few values on each axis; fewer: one curve per value reads better
+    if xs.size * ys.size != rows.size or xs.size < _MIN_GRID or ys.size < _MIN_GRID:
         return None
     index = np.full((ys.size, xs.size), -1, dtype=np.int64)
     index[iy.ravel(), ix.ravel()] = rows
@@ -387,7 +390,8 @@ def _plot_combinations(plt, cols, x_column, others, title, max_points):
         if labelled:
             i = int(first[c])
             ax.plot([], [], color="0.3", ls=ls,
-                    label=", ".join(f"{_SHORT.get(k, k)} = {_fmt(cols[k][i])}" for k in others))
+                    label=", ".join(f"{_SHORT.get(k, k)} = {_fmt(cols[k][i])}{_UNIT.get(k, '')}"
+                                    for k in others))
     ax.axhline(0.0, color="0.6", linewidth=0.8)
     ax.set_xlabel(axis_label(x_column))
     ax.set_ylabel("load fraction R$_j$ (of W)")
