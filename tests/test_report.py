@@ -162,7 +162,9 @@ def test_report_renders_in_headless_chromium(tmp_path, html_text):
     page.write_text(html_text.replace("</body>", broken + "</body>"), encoding="utf-8")
     shot = tmp_path / "shot.png"
     base = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
-            "--disable-dev-shm-usage"]
+            "--disable-dev-shm-usage", f"--user-data-dir={tmp_path / 'profile'}",
+            "--no-first-run", "--disable-extensions", "--disable-background-networking",
+            "--disable-sync", "--mute-audio"]
     # one launch: the screenshot, and the DOM after the page's 'load' handler has run
     dom = subprocess.run([*base, f"--screenshot={shot}", "--window-size=1280,2400",
                           "--dump-dom", page.as_uri()],
