@@ -293,7 +293,8 @@ def _content(w, r: dict[str, Any]) -> None:
         + ", ".join(f"{g:.4f} cm" for g in c["gap_cm"])
         + f"; T = {_vec(k['T'])}; KKT residuals: "
         + ", ".join(f"{name} {res[name]:.1e}" for name in ("primal", "dual", "complementarity")
-                    if name in res) + " (non-dimensional).")
+                    if name in res)
+        + (" (relative to the problem's scale)." if res.get("relative") else "."))
     w.items([f"case {s['case']}: band(s) {_cases(s['slack_bands'])} go slack ("
              + ", ".join(f"{x:.4f} cm" for x in s["slack_cm"])
              + f"); the R_j change by at most {s['max_R_change']:.4f}"
