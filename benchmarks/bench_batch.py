@@ -1,9 +1,14 @@
 """Throughput, agreement and memory of ``footqp.solve_many`` / ``iter_solve_many``.
 
-(a) one fixed foot, beta and the heel share varying, N = 1,000,000: target >= 250,000
-    solves/s;
-(b) every case its own alpha and heel height (and beta), N = 300,000: target >= 100,000
-    solves/s (also reported: every case its own alpha *per joint*, no target);
+Throughputs are ratios to a bare batched ``numpy.linalg.solve`` of N stacked 11 x 11
+systems timed in the same run (in alternation with the footqp runs):
+
+(a) one fixed foot, beta and the heel share varying, N = 1,000,000: target >= 1.5x numpy;
+(b) every case its own alpha and heel height (and beta), N = 1,000,000: target >= 0.5x
+    numpy (also reported: every case its own alpha *per joint*, no target);
+    and both at N = 1,000: at least half their N = 10^6 throughput;
+    the batch kernel's compile time (numba, on-disk cache): first calls in a fresh
+    process with an empty cache and with the cache written;
 (c) agreement with one-at-a-time ``footqp.solve(..., solver="active-set")``: on the
     population test set (each problem its own perturbed foot, one ``solve_many`` call
     per problem) and on the paper's foot under the population's load cases (batched
@@ -151,29 +156,109 @@ def agreement_batched(ts, params) -> tuple[dict[str, float], int]:
     return worst, count
 
 
-def _throughput_row(short: str, label: str, target: float, n: int, repeats: int,
-                    solve) -> list[str]:
-    """Warm up ``solve(5000)``, time ``solve()`` (N cases) ``repeats`` times, report a row."""
-    solve(5000)
-    last = {}
+#: systems per call of the numpy baseline (97 MB of matrices; N of them in N / BLOCK calls)
+BLOCK = 100_000
+
+
+def numpy_baseline(n: int, rng) -> callable:
+    """A bare batched ``numpy.linalg.solve`` of ``n`` stacked 11 x 11 systems (well
+    conditioned, as the foot's KKT systems are), in calls of :data:`BLOCK` systems."""
+    K = rng.standard_normal((min(n, BLOCK), 11, 11))
+    K = K @ np.swapaxes(K, 1, 2) + 11.0 * np.eye(11)
+    r = rng.standard_normal((min(n, BLOCK), 11, 1))
 
     def run():
-        last["res"] = solve()
+        left = n
+        while left > 0:
+            k = min(left, BLOCK)
+            np.linalg.solve(K[:k], r[:k])
+            left -= k
 
-    rate, times = throughput(run, n, repeats)
-    res = float(last.pop("res").residual.max())
-    print(f"{short}, N={n:,}: {rate:,.0f} solves/s (runs "
-          f"{', '.join(f'{t:.2f}' for t in times)} s), max KKT residual {res:.1e}", flush=True)
-    return [label, f"{rate:,.0f} solves/s (median of {repeats}: {np.median(times):.2f} s; "
-            f"max KKT residual {res:.0e})", f">= {target:,.0f}/s",
-            "met" if rate >= target else "MISSED"]
+    return run
+
+
+def versus_numpy(label: str, n: int, repeats: int, solve, baseline, target: float):
+    """Time ``solve()`` (``n`` cases) and the numpy baseline in alternation, ``repeats``
+    times: (row, throughput, ratio) with the ratio of throughputs taken run by run."""
+    solve(5000)
+    baseline()
+    t_solve, t_np, last = [], [], {}
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        baseline()
+        t_np.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        last["res"] = solve()
+        t_solve.append(time.perf_counter() - t0)
+    res = last.pop("res")
+    worst = float(res.residual.max())
+    ratios = np.array(t_np) / np.array(t_solve)
+    rate = n / float(np.median(t_solve))
+    ratio = float(np.median(ratios))
+    print(f"{label}: {rate:,.0f} solves/s, numpy {n / np.median(t_np):,.0f}/s, ratio "
+          f"{ratio:.2f} (runs {', '.join(f'{r:.2f}' for r in ratios)}), passes "
+          f"{res.iterations.mean():.2f}, max KKT residual {worst:.1e}", flush=True)
+    row = [label, f"{ratio:.2f}x numpy ({rate:,.0f} solves/s vs {n / np.median(t_np):,.0f}/s; "
+           f"per-run ratios {', '.join(f'{r:.2f}' for r in ratios)}; "
+           f"{res.iterations.mean():.2f} passes a row; max KKT residual {worst:.0e})",
+           f">= {target:g}x", "met" if ratio >= target else "MISSED"]
+    return row, rate, ratio
+
+
+def small_batches(label: str, solve, n: int, rate_large: float, repeats: int = 51):
+    """Throughput of ``solve()`` on ``n`` cases (median of ``repeats`` calls) against
+    ``rate_large``: target at least half."""
+    solve()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        solve()
+        times.append(time.perf_counter() - t0)
+    rate = n / float(np.median(times))
+    frac = rate / rate_large
+    print(f"{label}: {rate:,.0f} solves/s ({np.median(times) * 1e3:.2f} ms a call), "
+          f"{frac:.2f} of N = 10^6", flush=True)
+    return [label, f"{frac:.2f} of the large-N throughput ({rate:,.0f} solves/s, "
+            f"{np.median(times) * 1e3:.2f} ms a call)", ">= 0.5", "met" if frac >= 0.5 else
+            "MISSED"]
+
+
+COMPILE = r"""
+import sys, time
+t0 = time.perf_counter()
+import numpy as np, footqp
+from footqp.batch import solve_many
+t1 = time.perf_counter()
+p = footqp.load_parameters()
+solve_many(p, beta_deg=np.linspace(-5, 5, 50), heel_load=0.3, alpha_deg=10.0)
+solve_many(p, heel_height_cm=np.linspace(0, 10, 50), beta_deg=0.0,
+           alpha_deg=np.linspace(1, 50, 50))
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def compile_times() -> tuple[float, float, float]:
+    """(import, first solve_many calls with an empty numba cache, the same with the cache
+    written by the first process), seconds, each in a fresh process."""
+    import os
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = []
+        for _ in range(2):
+            r = subprocess.run([sys.executable, "-c", COMPILE], capture_output=True, text=True,
+                               env=env, check=True)
+            out.append([float(v) for v in r.stdout.split()])
+    return out[0][0], out[0][1], out[1][1]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of (a) and (b)")
     ap.add_argument("--n-fixed", type=int, default=1_000_000)
-    ap.add_argument("--n-varying", type=int, default=300_000)
+    ap.add_argument("--n-varying", type=int, default=1_000_000)
     ap.add_argument("--sweep-n", type=int, default=10_000_000)
     ap.add_argument("--population-n", type=int, default=1000)
     ap.add_argument("--chunk-size", type=int, default=None,
@@ -187,27 +272,49 @@ def main(argv=None) -> int:
     chunk = {} if args.chunk_size is None else {"chunk_size": args.chunk_size}
     rows = []
 
+    # numba: compile time of the batch kernel (fresh processes, empty then warm cache)
+    t_import, t_cold, t_warm = compile_times()
+    print(f"kernel: first solve_many calls {t_cold:.2f} s with an empty numba cache, "
+          f"{t_warm:.2f} s with the on-disk cache (import footqp {t_import:.2f} s)", flush=True)
+    rows.append(["batch kernel (numba, cache=True): first two solve_many calls in a fresh "
+                 "process (fixed and varying foot, 50 cases each)",
+                 f"{t_cold:.2f} s with an empty cache (compiles), {t_warm:.2f} s once cached "
+                 f"(import footqp: {t_import:.2f} s)", "-", "-"])
+
     # (a) fixed foot: alpha 10 deg/WL, flexible, heel down; beta and heel share vary
     n = args.n_fixed
     beta = rng.uniform(-5.0, 5.0, n)
     share = rng.uniform(0.0, 0.9, n)
-    rows.append(_throughput_row(
-        "(a) fixed foot", f"(a) fixed foot, beta and heel share vary, N = {n:,}", 250_000,
-        n, args.repeats,
-        lambda k=n: solve_many(params, beta_deg=beta[:k], heel_load=share[:k], alpha_deg=10.0,
-                               **chunk)))
+
+    def fixed(k=n):
+        return solve_many(params, beta_deg=beta[:k], heel_load=share[:k], alpha_deg=10.0,
+                          **chunk)
+
+    row, rate_a, _ = versus_numpy(
+        f"(a) fixed foot, beta and heel share vary, N = {n:,}", n, args.repeats, fixed,
+        numpy_baseline(n, rng), 1.5)
+    rows.append(row)
 
     # (b) every case its own alpha and heel height (heel up 0..12 cm), beta varies
     n = args.n_varying
     alpha = 10.0 ** rng.uniform(-1.0, 2.0, n)
     height = rng.uniform(0.0, 12.0, n)
     beta_b = rng.uniform(-5.0, 5.0, n)
-    rows.append(_throughput_row(
-        "(b) own alpha and heel height",
-        f"(b) every case its own alpha and heel height (and beta), N = {n:,}", 100_000,
-        n, args.repeats,
-        lambda k=n: solve_many(params, heel_height_cm=height[:k], beta_deg=beta_b[:k],
-                               alpha_deg=alpha[:k], **chunk)))
+
+    def varying(k=n):
+        return solve_many(params, heel_height_cm=height[:k], beta_deg=beta_b[:k],
+                          alpha_deg=alpha[:k], **chunk)
+
+    row, rate_b, _ = versus_numpy(
+        f"(b) every case its own alpha and heel height (and beta), N = {n:,}", n,
+        args.repeats, varying, numpy_baseline(n, rng), 0.5)
+    rows.append(row)
+
+    # small batches: N = 1,000 against the large-N throughput
+    k = 1000
+    rows.append(small_batches(f"(a) fixed foot, N = {k:,}", lambda: fixed(k), k, rate_a))
+    rows.append(small_batches(f"(b) own alpha and heel height, N = {k:,}", lambda: varying(k),
+                              k, rate_b))
     last = {}
     # (b') per-joint alpha per case (no target)
     ja = 10.0 ** rng.uniform(-1.0, 2.0, (n, len(params.joint_names)))

@@ -130,10 +130,58 @@ def imported_modules(cmd: list[str]) -> set[str]:
     return mods
 
 
+def new_cases(n: int, seed: int = 0) -> list:
+    """``n`` distinct random load cases (none repeats, so nothing per case can be reused):
+    half heel down with a heel share, half heel up 0.5..10 cm; one alpha per case,
+    log-uniform 0.1..100 deg per W L; beta +-5 deg; paper or exact kinematics."""
+    from footqp.loadcase import LoadCase
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        common = dict(beta_deg=float(rng.uniform(-5, 5)),
+                      alpha_deg=float(10 ** rng.uniform(-1, 2)),
+                      kinematics=("paper", "exact")[int(rng.integers(2))])
+        if i % 2:
+            out.append(LoadCase(heel_height_cm=float(rng.uniform(0.5, 10.0)), **common))
+        else:
+            out.append(LoadCase(heel_load=float(rng.uniform(0.0, 0.8)), **common))
+    return out
+
+
+def ratios_to_t0(fns: dict, t0_fn, *, rounds: int, inner: dict) -> dict:
+    """Per function: (median seconds a call, median over rounds of its time / t0's).
+
+    Each round times ``t0_fn`` then every function, ``inner[name]`` back-to-back calls
+    each, so a change of machine load hits a round's figures alike."""
+    for fn in [t0_fn, *fns.values()]:
+        for _ in range(20):
+            fn()
+    t0s, times = [], {k: [] for k in fns}
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for _ in range(500):
+            t0_fn()
+        t0s.append((time.perf_counter() - t) / 500)
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            for _ in range(inner[k]):
+                fn()
+            times[k].append((time.perf_counter() - t) / inner[k])
+    t0s = np.array(t0s)
+    out = {"t0": (float(np.median(t0s)), 1.0)}
+    for k, v in times.items():
+        v = np.array(v)
+        out[k] = (float(np.median(v)), float(np.median(v / t0s)))
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=101, help="timing blocks per figure")
     ap.add_argument("--runs", type=int, default=10, help="processes per command in (d)")
+    ap.add_argument("--rounds", type=int, default=31,
+                    help="rounds of the (t1) ratios to t0 (median over rounds)")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
@@ -204,6 +252,67 @@ def main(argv=None) -> int:
                  "-", "-"))
     rows.append(("(c) footqp.solve(params, case 24), assembly included",
                  f"{t_full * 1e6:.0f} us (assemble alone {t_asm * 1e6:.0f} us)", "-", "-"))
+
+    # ------------------------------------------------------------- (t1) new case
+    # A case never seen before, end to end, against t0 = numpy.linalg.solve of one
+    # 11 x 11 system (the bilateral system of case 24) timed in the same rounds.
+    from footqp.formulation import check_determinate
+    from footqp.solvers.clarabel_ import solve as clarabel_solve
+
+    foot24 = footqp.assemble(params, paper_case(24))
+    N24, s24 = bilateral_system(foot24)
+    prepared = PreparedFoot(foot24)
+    pool = iter(new_cases(40_000, seed=1))
+    nxt = pool.__next__
+    # pieces of the default path on new cases (each piece its own new case)
+    pieces_pool = iter(new_cases(8_000, seed=2))
+
+    def piece_qp():
+        return contact_qp(footqp.assemble(params, next(pieces_pool)), check=False)
+
+    fns = {
+        "assemble": lambda: footqp.assemble(params, nxt()),
+        "solve_active": lambda: footqp.solve(params, nxt(), solver="active-set"),
+        "solve_default": lambda: footqp.solve(params, nxt()),
+        "prepared_solve": prepared.solve,
+        "solve_arrays": prepared.solve_arrays,
+        "qp_build": lambda: contact_qp(footqp.assemble(params, nxt()), check=False),
+        "determinacy": lambda: check_determinate(footqp.assemble(params, nxt())),
+        "scale": lambda: scale_qp(piece_qp()),
+        "clarabel": lambda: clarabel_solve(scale_qp(piece_qp())[0]),
+    }
+    inner = {k: 40 for k in fns}
+    inner.update(assemble=200, prepared_solve=200, solve_arrays=500)
+    r = ratios_to_t0(fns, lambda: np.linalg.solve(N24, s24), rounds=args.rounds, inner=inner)
+    t0v = r["t0"][0]
+    # the pieces include their own assembly (and QP build): take those off
+    asm, qpb = r["assemble"][1], r["qp_build"][1]
+    targets = {"assemble": 4, "solve_active": 12, "solve_default": 40, "prepared_solve": 4,
+               "solve_arrays": 3}
+    labels = {
+        "assemble": "(t1) assemble(params, case), a new case",
+        "solve_active": "(t1) footqp.solve(params, case, solver='active-set'), a new case",
+        "solve_default": "(t1) footqp.solve(params, case) default (Clarabel, polished, "
+                         "certified), a new case",
+        "prepared_solve": "(t1) PreparedFoot.solve() (full ContactSolution)",
+        "solve_arrays": "(t1) PreparedFoot.solve_arrays()",
+    }
+    print(f"t0 = numpy.linalg.solve(11 x 11): {t0v * 1e6:.2f} us", flush=True)
+    rows.append(("(t1) t0: numpy.linalg.solve of one 11 x 11 system (case 24's N x = s)",
+                 f"{t0v * 1e6:.2f} us", "-", "-"))
+    for k, label in labels.items():
+        sec_, ratio = r[k]
+        print(f"{label}: {sec_ * 1e6:.1f} us = {ratio:.1f} t0 (target <= {targets[k]})",
+              flush=True)
+        rows.append((label, f"{ratio:.1f} t0 ({sec_ * 1e6:.1f} us)", f"<= {targets[k]} t0",
+                     "met" if ratio <= targets[k] else "MISSED"))
+    rows.append(("(t1) ... of the default path, in t0 (each on new cases): assemble / QP "
+                 "build (contact_qp, no check) / determinacy check / Ruiz scaling / Clarabel "
+                 "setup + solve (scaled QP)",
+                 f"{asm:.1f} / {qpb - asm:.1f} / {r['determinacy'][1] - asm:.1f} / "
+                 f"{r['scale'][1] - qpb:.1f} / {r['clarabel'][1] - r['scale'][1]:.1f}",
+                 "-", "-"))
+    figs.update({f"t1_{k}": v[1] for k, v in r.items()})
 
     # -------------------------------------------------------------------- (d)
     script = Path(sys.executable).with_name("footqp")

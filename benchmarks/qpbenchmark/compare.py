@@ -18,7 +18,8 @@ Usage::
     python benchmarks/qpbenchmark/compare.py [--set population] [--settings default]
         [--tol 1e-5]
 
-Writes ``benchmarks/results/qpbenchmark/compare_<set>.md``.
+Writes ``benchmarks/results/qpbenchmark/compare_<set>.md`` (``..._<settings>.md`` for
+settings other than ``default``).
 """
 
 from __future__ import annotations
@@ -75,13 +76,17 @@ def main(argv=None) -> int:
     for solver in solvers:
         sub = df[df["solver"] == solver].set_index("problem")
         kwargs = ts.solver_settings[args.settings][solver]
-        errors = []
+        errors, excess = [], []
         for name in sub.index:
             sol, _ = time_solve_problem(problems[name], solver, **kwargs)
             err = ts.error(name, sol.x if sol.found else None)
             errors.append(err)
+            if np.isfinite(err) and err > 0:  # how far the objective is from the minimum
+                qp, exact = ts.exact(name).qp, ts.exact(name).x
+                excess.append(abs(qp.objective(np.asarray(sol.x)) - qp.objective(exact)))
             detail.append((solver, name, bool(sub.at[name, "success"]), err))
         errors = np.array(errors)
+        excess = np.array(excess)
         ok = errors <= args.tol
         qpb = sub["success"].to_numpy(bool)
         finite = errors[np.isfinite(errors)]
@@ -90,6 +95,7 @@ def main(argv=None) -> int:
             f"{100 * (qpb & ~ok).mean():.1f} %",
             f"{np.median(finite):.1e}" if finite.size else "-",
             f"{finite.max():.1e}" if finite.size else "-",
+            f"{np.median(excess):.1e}" if excess.size else "-",
         ])
         print(f"{solver}: qpbenchmark success {100 * qpb.mean():.1f} %, footqp (|x - x*| <= "
               f"{args.tol:g}) {100 * ok.mean():.1f} %", flush=True)
@@ -111,18 +117,19 @@ def main(argv=None) -> int:
         *md_table(["solver", "problems", "qpbenchmark success (residuals, gap)",
                    f"footqp success (error <= {args.tol:g})",
                    "counted successful by qpbenchmark, wrong by footqp",
-                   "median error", "max error"], rows),
+                   "median error", "max error", "median |objective error|"], rows),
         "",
-        "A residual-based criterion cannot see these errors: on the foot the objective is "
-        "flat to ~1e-11 around the solution within an x error of 1e-4, so primal and dual "
-        "residuals and the duality gap stay small while the forces are wrong in the "
-        "fourth digit.",
+        "Objective error: `|f(x) - f(x_exact)|` of the answers with a nonzero error (the "
+        "QP's objective, non-dimensional). The objective is so flat around the solution "
+        "that answers wrong in the fourth or fifth digit of the forces leave residuals and "
+        "duality gap far below qpbenchmark's tolerances.",
     ]
     args.out.mkdir(parents=True, exist_ok=True)
-    out = args.out / f"compare_{args.set}.md"
+    stem = f"compare_{args.set}" + ("" if args.settings == "default" else f"_{args.settings}")
+    out = args.out / f"{stem}.md"
     out.write_text("\n".join(lines) + "\n")
     pd.DataFrame(detail, columns=["solver", "problem", "qpbenchmark_success", "error"]).to_csv(
-        args.out / f"compare_{args.set}.csv", index=False)
+        args.out / f"{stem}.csv", index=False)
     print(f"wrote {out}")
     return 0
 
