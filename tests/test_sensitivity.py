@@ -329,6 +329,9 @@ def test_batched_degenerate_row_gets_right_derivative():
     one = jacobian(PARAMS, case, wrt, solver=SOLVER)
     assert batch.jacobian.degenerate.tolist() == [True, False]
     np.testing.assert_allclose(batch.jacobian.matrix[0], one.matrix, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(batch.jacobian.left[0], one.left, rtol=0, atol=1e-12)
+    assert np.abs(one.left - one.matrix).max() > 1e-3  # a real kink
+    np.testing.assert_array_equal(batch.jacobian.left[1], batch.jacobian.matrix[1])
 
 
 @pytest.mark.parametrize(

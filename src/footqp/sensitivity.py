@@ -381,14 +381,18 @@ class BatchJacobian:
     matrix
         ``(N, 12, k)``: per case, ``d outputs / d inputs``; at a degenerate case
         the right derivatives (each input increased), as :attr:`Jacobian.matrix`.
+    left
+        ``(N, 12, k)``: the left derivatives (each input decreased), as
+        :attr:`Jacobian.left`; equal to ``matrix`` except at a kink.
     degenerate
-        ``(N,)``: the case has a weakly active constraint (a kink; use
-        :func:`jacobian` on that case for the names and the left derivatives).
+        ``(N,)``: the case has a weakly active constraint (use :func:`jacobian` on
+        that case for the constraints' names and any directional derivative).
     """
 
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     matrix: np.ndarray
+    left: np.ndarray
     degenerate: np.ndarray
 
     def __len__(self) -> int:
@@ -398,6 +402,7 @@ class BatchJacobian:
     def concatenate(cls, parts: list[BatchJacobian]) -> BatchJacobian:
         return cls(parts[0].inputs, parts[0].outputs,
                    np.concatenate([p.matrix for p in parts]),
+                   np.concatenate([p.left for p in parts]),
                    np.concatenate([p.degenerate for p in parts]))
 
 
@@ -433,20 +438,28 @@ def batch_jacobian(inputs: list[_Input], rows: _Rows, *, first_row: int = 0) -> 
     matrix = _outputs(rows, derivs, sol[:, :n, :])
     weak_b, weak_i = _weak(rows)
     degenerate = weak_b.any(axis=1) | weak_i.any(axis=1)
+    left = matrix
     if degenerate.any():
+        left = matrix.copy()
         k = len(inputs)
         eye = np.eye(k)
-        ok = np.ones((len(degenerate), k), bool)
         d = np.flatnonzero(degenerate)
-        ok[d] = _one_sided_ok(_take(rows, d), weak_b[d], weak_i[d], rhs[d], sol[d], 1.0)
-        for r in np.flatnonzero(degenerate & ~ok.all(axis=1)):  # a real kink: the cone QP
+        sub = _take(rows, d)
+        ok = {}
+        for sign in (1.0, -1.0):
+            ok[sign] = np.ones((len(degenerate), k), bool)
+            ok[sign][d] = _one_sided_ok(sub, weak_b[d], weak_i[d], rhs[d], sol[d], sign)
+        kink = degenerate & ~(ok[1.0].all(axis=1) & ok[-1.0].all(axis=1))
+        for r in np.flatnonzero(kink):  # a real kink: the critical-cone QP, case by case
             one = _row(rows, r)
             d1 = [_derivative(one, i) for i in inputs]
             rhs1 = _rhs(one, d1)
             weak = (weak_b[r], weak_i[r])
-            for i in np.flatnonzero(~ok[r]):
+            for i in np.flatnonzero(~ok[1.0][r]):
                 matrix[r, :, i] = _directional(one, d1, rhs1, weak, eye[i])
-    return BatchJacobian(tuple(i.name for i in inputs), OUTPUTS, matrix, degenerate)
+            for i in np.flatnonzero(~ok[-1.0][r]):
+                left[r, :, i] = -_directional(one, d1, rhs1, weak, -eye[i])
+    return BatchJacobian(tuple(i.name for i in inputs), OUTPUTS, matrix, left, degenerate)
 
 
 def _take(rows: _Rows, idx) -> _Rows:
