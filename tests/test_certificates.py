@@ -402,6 +402,24 @@ def test_determinacy_rule_is_relative(foot_params):
     assert DETERMINACY_THRESHOLD == 1e-12
 
 
+def test_batched_determinacy_equals_the_single_rule(foot_params):
+    """The compiled row loop (batches) and numpy's Cholesky (single solves) decide alike,
+    on both sides of the threshold."""
+    rng = np.random.default_rng(5)
+    feet = [footqp.assemble(foot_params, LoadCase(alpha_deg=float(10.0 ** -k),
+                                                   metatarsals="rigid", **mode))
+            for k in np.r_[np.arange(0, 16), rng.uniform(9.5, 11.5, 10)]
+            for mode in ({}, {"moment": 0.5})]
+    for mode_moment in (False, True):
+        group = [f for f in feet if f.case.prescribes_moment == mode_moment]
+        a = equality_row(group[0])
+        stack = np.stack([f.hessian for f in group])
+        batched = determinate(stack, a)
+        single = [determinate(f.hessian, a) for f in group]
+        assert list(batched) == single
+        assert any(single) and not all(single)
+
+
 def test_empty_batch_is_a_clear_error(foot_params):
     with pytest.raises(LoadCaseError, match="no load cases"):
         footqp.solve_many(foot_params, beta_deg=[], alpha_deg=[])

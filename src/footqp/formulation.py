@@ -163,9 +163,15 @@ def determinate(P: np.ndarray, a: np.ndarray) -> np.ndarray:
     single = P.ndim == 2
     Ps = P[None] if single else P
     Z = null_basis(a)
-    R = np.swapaxes(Z, -1, -2) @ Ps @ Z
     scale = np.einsum("kii->ki", Ps).max(axis=1)
     shift = DETERMINACY_THRESHOLD * np.where(scale > 0, scale, 0.0)
+    if not single:  # a batch: one compiled pass (the same test, row by row)
+        from .solvers._certificate_kernel import reduced_positive_definite
+
+        ok = np.empty(len(Ps), bool)
+        reduced_positive_definite(np.ascontiguousarray(Ps), np.ascontiguousarray(Z), shift, ok)
+        return ok & (scale > 0)
+    R = np.swapaxes(Z, -1, -2) @ Ps @ Z
     R = R - shift[:, None, None] * np.eye(R.shape[-1])
     try:
         np.linalg.cholesky(R)

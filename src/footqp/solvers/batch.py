@@ -265,8 +265,27 @@ def kkt_residual_max(A, G, b, h, x, z, w, grad, *, y, q, clipped=None):
     """
     from ..problem import kkt_residual_arrays
 
-    y = np.asarray(y, float).reshape(x.shape[0], -1)
-    z = np.asarray(z, float).reshape(x.shape[0], -1)
+    N = x.shape[0]
+    y = np.asarray(y, float).reshape(N, -1)
+    z = np.asarray(z, float).reshape(N, -1)
+    if G.ndim == 3 and G.shape[-2] == 0:  # no inequality rows: nothing per row
+        G = np.zeros((0, x.shape[1]))
+    if A.ndim == 3 and A.shape[-2] == 0:
+        A = np.zeros((0, x.shape[1]))
+    if A.ndim == 2 and G.ndim == 2:  # shared constraints: one compiled pass
+        from ._certificate_kernel import certificate_rows
+
+        def rows(a):
+            a = np.asarray(a, float)
+            return np.ascontiguousarray(np.broadcast_to(a, (N, a.shape[-1])))
+
+        out = np.empty(N)
+        certificate_rows(np.ascontiguousarray(A, dtype=float),
+                         np.ascontiguousarray(G, dtype=float).reshape(-1, x.shape[1]),
+                         rows(b), rows(h), rows(q), np.ascontiguousarray(x), y, z,
+                         np.ascontiguousarray(w), np.ascontiguousarray(grad),
+                         np.zeros(N) if clipped is None else np.asarray(clipped, float), out)
+        return out
     g = grad - (y @ A if A.ndim == 2 else np.einsum("kij,ki->kj", A, y))
     if G.shape[-2]:
         g = g - (z @ G if G.ndim == 2 else np.einsum("kij,ki->kj", G, z))

@@ -1,0 +1,114 @@
+"""Compiled (numba) row loops of the certificate and the determinacy rule, for batches.
+
+:func:`certificate_rows` is :func:`footqp.problem.kkt_residual_arrays` (the one
+definition) written out for shared ``A``, ``G`` and ``lb = 0``, one row after the
+other, so a batch is certified in one pass without ``(N, n)`` temporaries;
+:func:`reduced_positive_definite` is :func:`footqp.formulation.determinate`'s
+test (``Z'PZ - t I`` positive definite, by a Cholesky factorisation) for a stack
+of Hessians.  tests/test_certificates.py checks both against the numpy
+definitions.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["certificate_rows", "reduced_positive_definite"]
+
+_TINY = 2.2250738585072014e-308
+
+
+@numba.njit(cache=True)
+def certificate_rows(A, G, b, h, q, x, y, z, w, grad, clipped, out):  # pragma: no cover
+    """``out[k]``: ``KKTResiduals.max`` of row ``k`` (``grad = P x + q + A'y + G'z``),
+    and at least ``clipped[k] / primal_scale`` (how far below 0 the point was before it
+    was clipped)."""
+    N, n = x.shape
+    me = A.shape[0]
+    mi = G.shape[0]
+    gn = np.zeros(mi)
+    for j in range(mi):
+        for i in range(n):
+            gn[j] = max(gn[j], abs(G[j, i]))
+    ax = np.empty(me)
+    gx = np.empty(mi)
+    for k in range(N):
+        sp = _TINY
+        primal = 0.0
+        for i in range(n):
+            sp = max(sp, abs(x[k, i]))
+            primal = max(primal, -x[k, i])
+        for j in range(me):
+            acc = 0.0
+            for i in range(n):
+                acc += A[j, i] * x[k, i]
+            ax[j] = acc
+            sp = max(sp, abs(b[k, j]), abs(acc))
+            primal = max(primal, abs(acc - b[k, j]))
+        for j in range(mi):
+            acc = 0.0
+            for i in range(n):
+                acc += G[j, i] * x[k, i]
+            gx[j] = acc
+            sp = max(sp, abs(h[k, j]), abs(acc))
+            primal = max(primal, acc - h[k, j])
+        sd = _TINY
+        dual = 0.0
+        for i in range(n):
+            ca = 0.0
+            for j in range(me):
+                ca += A[j, i] * y[k, j]
+            cg = 0.0
+            for j in range(mi):
+                cg += G[j, i] * z[k, j]
+            g = grad[k, i] - ca - cg
+            sd = max(sd, abs(g), abs(q[k, i]), abs(ca), abs(cg), abs(w[k, i]))
+            dual = max(dual, abs(grad[k, i] - w[k, i]), -w[k, i])
+        for j in range(mi):
+            dual = max(dual, -z[k, j] * gn[j])
+        comp = 0.0
+        for i in range(n):
+            comp = max(comp, abs(min(w[k, i] / sd, x[k, i] / sp)))
+        for j in range(mi):
+            comp = max(comp, abs(min(z[k, j] * gn[j] / sd, (h[k, j] - gx[j]) / sp)))
+        r = max(primal / sp, dual / sd, comp, clipped[k] / sp)
+        out[k] = r if r == r else np.inf
+
+
+@numba.njit(cache=True)
+def reduced_positive_definite(P, Z, shift, out):  # pragma: no cover
+    """``out[k]``: whether ``Z' P[k] Z - shift[k] I`` is positive definite (Cholesky)."""
+    N, n = P.shape[0], P.shape[1]
+    m = Z.shape[1]
+    T = np.empty((n, m))
+    R = np.empty((m, m))
+    for k in range(N):
+        for i in range(n):
+            for c in range(m):
+                acc = 0.0
+                for j in range(n):
+                    acc += P[k, i, j] * Z[j, c]
+                T[i, c] = acc
+        for r in range(m):
+            for c in range(r + 1):
+                acc = 0.0
+                for i in range(n):
+                    acc += Z[i, r] * T[i, c]
+                R[r, c] = acc
+        ok = True
+        for j in range(m):
+            d = R[j, j] - shift[k]
+            for p in range(j):
+                d -= R[j, p] * R[j, p]
+            if not d > 0.0:
+                ok = False
+                break
+            d = np.sqrt(d)
+            R[j, j] = d
+            for i in range(j + 1, m):
+                s = R[i, j]
+                for p in range(j):
+                    s -= R[i, p] * R[j, p]
+                R[i, j] = s / d
+        out[k] = ok
