@@ -138,26 +138,31 @@ class ContactSolution:
         residuals: KKTResiduals,
         **meta,
     ) -> ContactSolution:
-        """Build from a KKT point of :func:`footqp.formulation.contact_qp` (internal)."""
+        """Build from a KKT point of :func:`footqp.formulation.contact_qp` (internal).
+
+        The arrays held are read-only copies of exactly ``x`` and ``w`` (the data the
+        certificate was computed on).
+        """
         n = N_RAYS
-        R, T = x[:n].copy(), x[n : 2 * n].copy()
-        for a in (R, T):
-            a.setflags(write=False)
-        gap, slack = w[:n].copy(), w[n : 2 * n].copy()
-        gap.setflags(write=False)
-        slack.setflags(write=False)
-        if foot.case.prescribes_moment:
-            R0 = float(1.0 - R.sum())
-            M = float(foot.case.moment)
-            floor_height, floor_rotation, heel_gap = None, float(-y[0]), float(z[0])
-            heel_unloaded = bool(z[0] > 0 or abs(R0) <= 1e-14)
+        xw = np.concatenate((x[: 2 * n], w[: 2 * n]))  # one copy, four read-only views
+        xw.setflags(write=False)
+        R, T, gap, slack = xw[:n], xw[n : 2 * n], xw[2 * n : 3 * n], xw[3 * n :]
+        case = foot.case
+        y0 = float(y[0])
+        if case.prescribes_moment:
+            R0 = 1.0 - float(R.sum())
+            M = float(case.moment)
+            z0 = float(z[0])
+            floor_height, floor_rotation, heel_gap = None, -y0, z0
+            heel_unloaded = bool(z0 > 0 or abs(R0) <= 1e-14)
         else:
-            R0 = float(foot.case.heel_load or 0.0)
+            R0 = float(case.heel_load or 0.0)
             M = float(foot.arm @ R + foot.heel_arm * R0)
-            floor_height, floor_rotation, heel_gap = float(-y[0]), None, None
+            floor_height, floor_rotation, heel_gap = -y0, None, None
             heel_unloaded = False
-        lifted = tuple(int(j) + 1 for j in np.flatnonzero(active_bounds[:n]))
-        slack_b = tuple(int(j) + 1 for j in np.flatnonzero(active_bounds[n : 2 * n]))
+        active = active_bounds.tolist()
+        lifted = tuple(j + 1 for j in range(n) if active[j])
+        slack_b = tuple(j + 1 for j in range(n) if active[n + j])
         return cls(R=R, T=T, M=M, R0=R0, gap=gap, slack=slack, floor_height=floor_height,
                    floor_rotation=floor_rotation, heel_gap=heel_gap, lifted_heads=lifted,
                    slack_bands=slack_b, heel_unloaded=heel_unloaded, residuals=residuals,
