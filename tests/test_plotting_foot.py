@@ -157,7 +157,7 @@ def test_cli_compare_bilateral_reaches_plot_foot(tmp_path, monkeypatch):
     out = str(tmp_path / "c.png")
     assert main(["plot", "foot", "--case", "24", "--compare", "bilateral", "--out", out]) == 0
     assert seen["compare_bilateral"] is True and seen["lifted"] == (5,) and seen["path"] == out
-    assert seen["title"].startswith("case 24 of Table 1: heel up 10 cm")
+    assert seen["title"].startswith("case 24: heel up 10 cm")
 
 
 def test_cli_plot_foot(tmp_path, capsys):
@@ -192,5 +192,25 @@ def test_heel_share_drawn_below_and_in_every_side_view(params):
         tilt = _by_gid(fig, "floor-tilt")["floor-tilt"][1]
         z, dz = (np.asarray(v, float) for v in tilt.get_data())
         assert (dz[1] - dz[0]) / (z[1] - z[0]) == pytest.approx(math.tan(math.radians(2.0)))
+    finally:
+        plt.close(fig)
+
+
+def test_support_under_a_head_is_drawn(params):
+    import matplotlib.pyplot as plt
+
+    from footqp.loadcase import LoadCase
+
+    case = paper_case(3).replace(floor_offset_cm=(0.3, 0.0, 0.0, 0.0, 0.0))
+    sol = footqp.solve(params, case)
+    fig = foot_figure(sol)
+    try:
+        pads = [p for ax in fig.axes for p in ax.patches
+                if (p.get_gid() or "").startswith("support:")]
+        assert [p.get_gid() for p in pads] == ["support:1"]
+        texts = " ".join(t.get_text() for ax in fig.axes for t in ax.texts)
+        assert "support 3 mm" in texts
+        assert "supports (0.3, 0, 0, 0, 0) cm" in fig._suptitle.get_text().replace("\n", " ")
+        assert isinstance(case, LoadCase) and sol.lifted_heads  # the pad lifts heads off
     finally:
         plt.close(fig)

@@ -69,7 +69,7 @@ def _cmd_plot_foot(args: argparse.Namespace) -> int:
     params = load_parameters(args.params)
     case, label = labelled_load_case(args, params)
     sol = solve(params, case, **_solve_kwargs(args))
-    title = f"{label} of Table 1: {case.describe()}" if label else None
+    title = f"{label}: {case.describe()}" if label else None
     path = plot_foot(sol, args.out, compare_bilateral=args.compare == "bilateral", title=title)
     print(f"wrote {path}", file=sys.stderr)
     return EXIT_OK

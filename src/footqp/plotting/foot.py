@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import os
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -181,6 +182,18 @@ def _side_view(ax, foot, loads: _Loads, j: int, arc) -> None:
     word = "slack" if (j + 1) in loads.slack else ("push!" if T < 0 else "")
     ax.text(xr + 0.6 * (x0 - xr), -0.25, f"T$_{j + 1}$ = {T:.3f} W {word}".rstrip(), fontsize=6.5,
             ha="center", va="top", color=color)
+    # a support under the head (LoadCase.floor_offset_cm): a pad between floor and head
+    support = float(getattr(foot.case, "floor_offset_cm", (0.0,) * N_RAYS)[j])
+    if support > 0:
+        vx, vy = _to_ray(theta, 0.0, -1.0)  # world down
+        tx, ty = math.cos(theta), math.sin(theta)  # along the floor
+        w, h = 0.9, max(support, 0.08)  # drawn at least 0.8 mm thick to be seen
+        corners = [(x0 - w * tx, -w * ty), (x0 + w * tx, w * ty),
+                   (x0 + w * tx + h * vx, w * ty + h * vy),
+                   (x0 - w * tx + h * vx, -w * ty + h * vy)]
+        ax.add_patch(plt.Polygon(corners, closed=True, fc="#f2b35b", ec="#a0651a", lw=0.6,
+                                 hatch="xx", zorder=4, gid=f"support:{j + 1}"))
+        ax.text(x0 + 1.0, -0.9, f"support {10 * support:g} mm", fontsize=6, color="#a0651a")
     # head reaction: world-vertical arrow at the head contact
     R = float(loads.R[j])
     lifted = (j + 1) in loads.lifted
@@ -241,9 +254,12 @@ def _bottom_view(ax, foot, loads: _Loads) -> int:
             text = f"{value:.3f} W"
         ax.add_patch(circ)
         discs += 1
-        ax.annotate(text, (x, z), xytext=(13, 0) if not heel else (0, -24),
-                    textcoords="offset points", fontsize=6.5, va="center",
-                    ha="left" if not heel else "center",
+        r = circ.get_radius()
+        if heel:
+            ax.text(x, z + r + 0.5, text, fontsize=6.5, va="top", ha="center",
+                    color=_PULL if value < 0 else "k", zorder=5)
+        else:  # right of the disc, whatever its size
+            ax.text(x + r + 0.35, z, text, fontsize=6.5, va="center", ha="left",
                     color=_PULL if value < 0 else "k", zorder=5)
 
     for j in range(N_RAYS):
@@ -353,13 +369,14 @@ def foot_figure(solution, *, compare_bilateral: bool = False, title: str | None 
     panels = [_contact_loads(solution)]
     if compare_bilateral:
         panels.append(_bilateral_loads(solution))
+    p = foot.params
+    lines = textwrap.wrap(title or foot.case.describe(), 125 * len(panels))
+    text = "\n".join(lines)
     fig = plt.figure(figsize=(10.5 * len(panels), 7.6))
     gs = fig.add_gridspec(1, len(panels), wspace=0.08, left=0.04, right=0.98,
-                          top=0.88, bottom=0.06)
+                          top=0.88 - 0.03 * (len(lines) - 1), bottom=0.06)
     for k, loads in enumerate(panels):
         _draw(fig, gs[0, k], foot, loads)
-    p = foot.params
-    text = title or foot.case.describe()
     fig.suptitle(f"{text}\nparameters {p.name!r}: W = {p.total_load_N:g} N, "
                  f"L = {p.foot_length_cm:g} cm; loads in units of W", fontsize=10)
     return fig
