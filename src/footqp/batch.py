@@ -486,5 +486,33 @@ def solve_many(params: FootParameters, **kwargs) -> BatchSolution:
     SolverError
         A case whose answer fails its KKT certificate.
     """
-    parts = list(iter_solve_many(params, **kwargs))
-    return BatchSolution.concatenate(parts)
+    try:  # the number of cases, to fill preallocated outputs chunk by chunk
+        n = _prepare_inputs(
+            kwargs.get("heel_height_cm", 0.0), kwargs.get("beta_deg", 0.0),
+            kwargs.get("alpha_deg"), kwargs.get("heel_load"), kwargs.get("moment"),
+            kwargs.get("joint_alpha_deg"), kwargs.get("floor_offset_cm"))[0]
+    except Exception:  # bad inputs: iter_solve_many raises the error, in its order
+        n = None
+    if n is None:
+        return BatchSolution.concatenate(list(iter_solve_many(params, **kwargs)))
+    # Each chunk is copied into the outputs as it comes (while it is in cache) and then
+    # dropped: no second full-size copy, as concatenating the chunks at the end would be.
+    names = [k for k in BatchSolution.__dataclass_fields__ if k != "jacobian"]
+    out: dict = {}
+    jacobians = []
+    pos = 0
+    for part in iter_solve_many(params, **kwargs):
+        m = len(part)
+        for k in names:
+            v = getattr(part, k)
+            if k not in out:
+                out[k] = np.empty((n, *v.shape[1:]), dtype=v.dtype)
+            out[k][pos : pos + m] = v
+        if getattr(part, "jacobian", None) is not None:
+            jacobians.append(part.jacobian)
+        pos += m
+    if pos != n:  # pragma: no cover - iter_solve_many yields every row once
+        raise RuntimeError(f"solve_many: {pos} rows solved for {n} cases")
+    if jacobians:
+        out["jacobian"] = type(jacobians[0]).concatenate(jacobians)
+    return BatchSolution(**out)
