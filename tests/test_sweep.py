@@ -100,7 +100,8 @@ def test_lists_and_numbers():
 @pytest.mark.parametrize(
     "text",
     ["0:1:0", "0:1:-0.1", "1:0:0.1", "nan", "0:nan:1", "0:inf:1", "abc", "0:1", "0:1:2:3",
-     "1,,2", "1,x", "", "0:1e9:1", "0:1e40:1e-10", "0:1:1e-400", "1:1.000000000000001:1e-17"],
+     "1,,2", "1,x", "", "0:1e9:1", "0:1e40:1e-10", "0:1:1e-400", "1:1.000000000000001:1e-17",
+     "0_", "1_:2:1", "1_000", "0x10", "Infinity", "True", "1e5_0"],
 )
 def test_bad_specs_name_flag_and_text(text):
     with pytest.raises(LoadCaseError) as info:

@@ -15,7 +15,7 @@ from decimal import Decimal, InvalidOperation
 import numpy as np
 
 from ..errors import LoadCaseError
-from .columns import CATEGORICAL_COLUMNS, INPUT_COLUMNS, input_order, is_joint_column
+from .columns import CATEGORICAL_COLUMNS, INPUT_COLUMNS, NUMBER, input_order, is_joint_column
 
 __all__ = ["MAX_GRID_POINTS", "GridTable", "grid_table", "parse_grid_spec"]
 
@@ -28,10 +28,16 @@ _GRID_ORDER = ("metatarsals", "kinematics", "metatarsal_model", "heel_height_cm"
 
 
 def _decimal(name: str, text: str, whole: str) -> Decimal:
+    part = text.strip()
+    if NUMBER.fullmatch(part) is None:  # Decimal alone takes '1_0', 'nan', 'Infinity'
+        low = part.lower().lstrip("+-")
+        if low in ("nan", "snan", "inf", "infinity"):
+            raise LoadCaseError(name, whole, "must be finite (no NaN or inf)")
+        raise LoadCaseError(name, whole, f"{part!r} is not a number")
     try:
-        d = Decimal(text.strip())
-    except InvalidOperation:
-        raise LoadCaseError(name, whole, f"{text.strip()!r} is not a number") from None
+        d = Decimal(part)
+    except InvalidOperation:  # pragma: no cover - the pattern is a decimal
+        raise LoadCaseError(name, whole, f"{part!r} is not a number") from None
     if not d.is_finite() or not math.isfinite(float(d)):
         raise LoadCaseError(name, whole, "must be finite (no NaN or inf)")
     return d

@@ -20,7 +20,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import re
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +30,7 @@ from .columns import (
     CATEGORICAL_COLUMNS,
     DEFAULTS,
     INPUT_COLUMNS,
+    NUMBER,
     OPTIONAL_NUMERIC,
     input_order,
     is_joint_column,
@@ -42,8 +42,6 @@ __all__ = ["CasesTable", "read_cases_table", "table_format"]
 
 PARQUET_HINT = 'Parquet tables need pyarrow: pip install "footqp[table]"'
 _FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
-# a plain decimal number, as written by people and by every CSV writer
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 
 
 class CasesTable(dict):
@@ -273,7 +271,7 @@ def _csv_column(path: str, name: str, col: list[str], lines: np.ndarray) -> np.n
                                  "leave the column out for its default)")
             out[i] = math.nan
             continue
-        if _NUMBER.fullmatch(v) is None:
+        if NUMBER.fullmatch(v) is None:
             low = v.lower()
             reason = ("is a boolean, not a number" if low in ("true", "false")
                       else "is not finite" if low.lstrip("+-") in ("nan", "inf", "infinity")
