@@ -15,9 +15,15 @@ Measured in one run (medians over many repeats, after warm-up):
     ``python -c "import numpy"``, median of 10 runs each, and whether cvxpy,
     qpsolvers or matplotlib got imported (``PYTHONPROFILEIMPORTTIME``).
 
+(t1) a load case never seen, end to end, in units of t0 (a bare ``numpy.linalg.solve``
+    of one 11 x 11 system timed in the same rounds; median over rounds of each ratio):
+    ``assemble(params, case)`` <= 4 t0, ``footqp.solve(params, case, solver="active-set")``
+    <= 12 t0, the default ``footqp.solve(params, case)`` <= 40 t0 (with a breakdown),
+    ``PreparedFoot.solve()`` <= 4 t0, ``solve_arrays`` <= 3 t0.
+
 Usage::
 
-    python benchmarks/bench_fastpath.py [--repeats 101] [--runs 10]
+    python benchmarks/bench_fastpath.py [--repeats 101] [--runs 10] [--rounds 31]
 
 Prints a table of figures vs targets and writes ``benchmarks/results/fastpath.md``.
 """
