@@ -146,9 +146,17 @@ def null_basis(a: np.ndarray) -> np.ndarray:
     n = a.shape[0]
     k = int(np.argmax(np.abs(a)))
     v = a.copy()
-    v[k] += np.copysign(np.linalg.norm(a), a[k])
-    H = np.eye(n) - (2.0 / (v @ v)) * np.outer(v, v)
-    return np.delete(H, k, axis=1)
+    v[k] += np.copysign(float(np.sqrt(a @ a)), a[k])
+    H = np.eye(n) - (2.0 / float(v @ v)) * np.outer(v, v)
+    return H[:, [c for c in range(n) if c != k]]
+
+
+#: The force balance row ``[1 1 1 1 1 0 0 0 0 0]`` and its null basis (constant data,
+#: built once: the heel-share problems all share it).
+_FORCE_ROW = np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
+_FORCE_ROW.setflags(write=False)
+_Z_FORCE = null_basis(_FORCE_ROW)
+_Z_FORCE.setflags(write=False)
 
 
 def determinate(P: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -160,32 +168,27 @@ def determinate(P: np.ndarray, a: np.ndarray) -> np.ndarray:
     above ``t``).
     """
     P = np.asarray(P, dtype=float)
-    single = P.ndim == 2
-    Ps = P[None] if single else P
-    Z = null_basis(a)
-    scale = np.einsum("kii->ki", Ps).max(axis=1)
-    shift = DETERMINACY_THRESHOLD * np.where(scale > 0, scale, 0.0)
-    if not single:  # a batch: one compiled pass (the same test, row by row)
-        from .solvers._certificate_kernel import reduced_positive_definite
+    a = np.asarray(a, dtype=float)
+    Z = _Z_FORCE if np.array_equal(a, _FORCE_ROW) else null_basis(a)
+    if P.ndim == 2:  # one Hessian (footqp.solve, PreparedFoot): numpy's Cholesky
+        scale = float(np.diag(P).max())
+        if not scale > 0:
+            return False
+        R = Z.T @ P @ Z
+        R.flat[:: R.shape[0] + 1] -= DETERMINACY_THRESHOLD * scale
+        try:
+            np.linalg.cholesky(R)
+        except np.linalg.LinAlgError:
+            return False
+        return True
+    # a batch: one compiled pass, the same test row by row
+    from .solvers._certificate_kernel import reduced_positive_definite
 
-        ok = np.empty(len(Ps), bool)
-        reduced_positive_definite(np.ascontiguousarray(Ps), np.ascontiguousarray(Z), shift, ok)
-        return ok & (scale > 0)
-    R = np.swapaxes(Z, -1, -2) @ Ps @ Z
-    R = R - shift[:, None, None] * np.eye(R.shape[-1])
-    try:
-        np.linalg.cholesky(R)
-        ok = np.ones(len(Ps), bool)
-    except np.linalg.LinAlgError:  # some are not: find which
-        ok = np.zeros(len(Ps), bool)
-        for i in range(len(Ps)):
-            try:
-                np.linalg.cholesky(R[i])
-                ok[i] = True
-            except np.linalg.LinAlgError:
-                pass
-    ok &= scale > 0
-    return bool(ok[0]) if single else ok
+    scale = np.einsum("kii->ki", P).max(axis=1)
+    shift = DETERMINACY_THRESHOLD * np.where(scale > 0, scale, 0.0)
+    ok = np.empty(len(P), bool)
+    reduced_positive_definite(np.ascontiguousarray(P), np.ascontiguousarray(Z), shift, ok)
+    return ok & (scale > 0)
 
 
 def check_determinate(foot: AssembledFoot) -> None:
