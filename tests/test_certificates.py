@@ -238,6 +238,32 @@ def test_fast_and_batched_certificates_equal_the_definition(foot_params):
             np.testing.assert_allclose(batched[0], ref.max, rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.parametrize("mode", ["heel_load", "moment", "heel_up"])
+def test_batch_residual_is_the_certificate_of_the_rows_it_returns(foot_params, mode):
+    """``BatchSolution.residual`` equals the definition evaluated on the R, T, gaps,
+    slacks and floor multipliers the batch holds (so nothing is certified but them)."""
+    rng = np.random.default_rng(8)
+    m = 12
+    kw = {"beta_deg": rng.uniform(-20, 5, m), "alpha_deg": rng.uniform(0.3, 30, m)}
+    if mode == "heel_load":
+        kw["heel_load"] = rng.uniform(0, 0.6, m)
+    elif mode == "moment":
+        kw["moment"] = rng.uniform(0.45, 0.5867469879518072, m)
+    else:
+        kw["heel_height_cm"] = rng.uniform(1, 12, m)
+    batch = footqp.solve_many(foot_params, **kw)
+    for i in range(m):
+        case = LoadCase(**{k: float(v[i]) for k, v in kw.items()})
+        qp = footqp.assemble(foot_params, case).contact_problem
+        x = np.concatenate([batch.R[i], batch.T[i]])
+        w = np.concatenate([batch.gap[i], batch.slack[i]])
+        y = np.array([-batch.floor[i]])
+        z = np.array([batch.heel_gap[i]]) if mode == "moment" else np.zeros(0)
+        ref = kkt_residuals(qp, x, y, z, w)
+        assert abs(ref.max - batch.residual[i]) <= 1e-14, (i, ref, batch.residual[i])
+        assert ref.max <= EXACT and (x >= 0).all() and (w >= 0).all()
+
+
 def test_solution_holds_the_data_it_certified(foot_params):
     for case in (*(paper_case(n) for n in (1, 24, 27)), ITEM3, LIMIT):
         for sol in (footqp.solve(foot_params, case),

@@ -231,6 +231,7 @@ def solve_batch(
     # counted in the certificate (a large one fails it)
     clipped = np.maximum(-x.min(axis=1, initial=0.0), 0.0)
     x = np.maximum(x, 0.0)
+    z = np.maximum(z, 0.0)  # likewise the inequality multipliers (the change shows in grad)
     grad = _grad(P, A, G, x, y, z, q)
     w = np.where(bounds, np.maximum(grad, 0.0), 0.0)
     residual = kkt_residual_max(A, G, b, h, x, z, w, grad, y=y, q=q, clipped=clipped)
