@@ -49,7 +49,7 @@ from footqp.cases import paper_case
 from footqp.fast import PreparedFoot
 from footqp.formulation import bilateral_system, contact_qp
 
-HEAVY = ("cvxpy", "qpsolvers", "matplotlib", "pandas", "clarabel", "osqp", "scipy")
+HEAVY = ("cvxpy", "qpsolvers", "matplotlib", "pandas", "clarabel", "osqp", "scipy", "numba")
 
 
 def per_call(fn, *, repeats: int, target_s: float = 0.02, warmup: int = 50) -> float:
