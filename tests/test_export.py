@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import re
 
 import numpy as np
 import pytest
@@ -180,3 +182,160 @@ def test_cli_export_bad_out(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(e.startswith("footqp: error:") for e in err)
     assert "--out" in err[0] and "does not exist" in err[1]
+
+
+# ------------------------------------------------------- every kind of case, tampering
+ROUND_TRIP_CASES = {
+    **CASES,
+    "supports, heel share": footqp.LoadCase(heel_load=0.2, alpha_deg=5.0, beta_deg=3.0,
+                                            floor_offset_cm=(0.0, 0.2, 0.1, 0.3, 0.05)),
+    "moment, exact, rigid, per-joint alpha": footqp.LoadCase(
+        moment=0.3, kinematics="exact", metatarsals="rigid",
+        alpha_deg=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0)),
+    "heel up, supports, exact, section": footqp.LoadCase(
+        heel_height_cm=4.0, kinematics="exact", metatarsal_model="section", alpha_deg=2.0,
+        floor_offset_cm=(0.1, 0.0, 0.2, 0.0, 0.3)),
+}
+
+
+@pytest.mark.parametrize("fmt", ["json", "npz"])
+@pytest.mark.parametrize("label", list(ROUND_TRIP_CASES))
+def test_every_kind_of_case_round_trips_and_rebuilds(params, tmp_path, fmt, label):
+    """Bit-for-bit arrays, and the header's load case rebuilds the same QP, whose
+    solution by footqp's generic solver is footqp.solve's."""
+    case = ROUND_TRIP_CASES[label]
+    foot = footqp.assemble(params, case)
+    path = save_problem(foot, tmp_path / f"p.{fmt}")
+    qp, head = load_problem(path, with_header=True)
+    _same(qp, foot.contact_problem)
+    rebuilt = footqp.LoadCase(**head["case"]["load_case"])
+    assert rebuilt == case
+    ref = footqp.solve(params, case, solver="active-set")
+    sol = footqp.solve_qp(qp, solver="active-set")
+    np.testing.assert_allclose(sol.x, np.concatenate([ref.R, ref.T]), rtol=0, atol=1e-12)
+
+
+def _tamper_json(doc: dict, key: str, value):
+    doc = json.loads(json.dumps(doc))
+    if value is KeyError:
+        doc.pop(key)
+    else:
+        doc[key] = value
+    return json.dumps(doc)
+
+
+_P10 = [[float(i == j) for j in range(10)] for i in range(10)]
+_TAMPERED_JSON = [
+    ("format_version", True, "format_version True"),
+    ("q", [True] + [0.5] * 9, "'q' holds True"),
+    ("q", [10**400] * 10, "'q' holds an integer beyond"),
+    ("q", "abc", "'q' holds 'abc'"),
+    ("P", [[[1.0]] * 10] * 10, "'P' is nested deeper"),
+    ("P", [[1.0] * 10] * 9 + [[1.0] * 8], "'P' is not a rectangular"),
+    ("P", [[-x for x in row] for row in _P10], "not positive semidefinite"),
+    ("P", [[1.0 if i <= j else 0.0 for j in range(10)] for i in range(10)], "not symmetric"),
+    ("A", [1.0] * 10, "'A' has shape (10,)"),
+    ("A", [[1.0] * 5] * 2, "needs 10 columns"),
+    ("n", 3, "the header says n = 3"),
+    ("m_eq", 2, "m_eq = 2"),
+    ("names_given", "no", "'names_given'"),
+    ("name", 5, "'name' = 5"),
+    ("b", KeyError, "field 'b' is missing"),
+]
+
+
+@pytest.mark.parametrize(("key", "value", "match"), _TAMPERED_JSON,
+                         ids=[f"{k}-{i}" for i, (k, _, _) in enumerate(_TAMPERED_JSON)])
+def test_tampered_json_is_refused(params, tmp_path, key, value, match):
+    path = save_problem(footqp.assemble(params, footqp.paper_case(24)), tmp_path / "p.json")
+    path.write_text(_tamper_json(json.loads(path.read_text()), key, value))
+    with pytest.raises(ProblemFileError, match=re.escape(match)):
+        load_problem(path)
+
+
+def test_json_duplicate_keys_deep_nesting_and_names(params, tmp_path):
+    path = save_problem(footqp.assemble(params, footqp.paper_case(24)), tmp_path / "p.json")
+    doc = json.loads(path.read_text())
+    bad = tmp_path / "bad.json"
+    bad.write_text(path.read_text().replace('"format": "footqp.qp"',
+                                            '"format": "footqp.qp", "format": "footqp.qp"', 1))
+    with pytest.raises(ProblemFileError, match="'format' appears twice"):
+        load_problem(bad)
+    bad.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ProblemFileError, match="neither JSON"):
+        load_problem(bad)
+    bad.write_text(_tamper_json(doc, "variables", doc["variables"][:3]))
+    with pytest.raises(ProblemFileError, match="3 variable names for 10"):
+        load_problem(bad)
+
+
+def _npz_bytes(**arrays) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def test_tampered_npz_is_refused_and_nothing_is_unpickled(params, tmp_path):
+    import io
+    import pickle
+    import zipfile
+
+    path = save_problem(footqp.assemble(params, footqp.paper_case(24)), tmp_path / "p.npz")
+    good = dict(np.load(path))
+    bad = tmp_path / "bad.npz"
+    cases = [
+        ({"q": np.ones(10) * 1j}, "dtype complex128"),
+        ({"q": np.ones(10, bool)}, "dtype bool"),
+        ({"header": np.array("5")}, "header is not a JSON object"),
+        ({"header": np.array(["a", "b"])}, "one JSON text"),
+        ({"names": np.array(["R1", "R2"])}, "2 variable names for 10"),
+        ({"A": np.ones(10)}, "'A' has shape (10,)"),
+        ({"header": np.array([{"format": "footqp.qp"}], dtype=object)}, "unreadable .npz"),
+    ]
+    for change, match in cases:
+        bad.write_bytes(_npz_bytes(**{**good, **change}))
+        with pytest.raises(ProblemFileError, match=re.escape(match)):
+            load_problem(bad)
+
+    class Boom:  # unpickling this would run os.system
+        def __reduce__(self):
+            return (os.system, ("touch " + str(tmp_path / "pwned"),))
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("header.npy", pickle.dumps(Boom()))
+        for k, v in good.items():
+            if k != "header":
+                zf.writestr(f"{k}.npy", _npy(v))
+    bad.write_bytes(buf.getvalue())
+    with pytest.raises(ProblemFileError, match="not arrays"):
+        load_problem(bad)
+    bad.write_bytes(b"PK\x03\x04garbage")
+    with pytest.raises(ProblemFileError, match=r"unreadable \.npz"):
+        load_problem(bad)
+    assert not (tmp_path / "pwned").exists()
+
+
+def _npy(arr) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, arr)
+    return buf.getvalue()
+
+
+def test_devices_and_directories_are_not_read(tmp_path):
+    with pytest.raises(ProblemFileError, match="is a device"):
+        load_problem("/dev/zero")
+    with pytest.raises(ProblemFileError, match="is a directory"):
+        load_problem(tmp_path)
+
+
+def test_header_must_be_json_ready(params, tmp_path):
+    foot = footqp.assemble(params, footqp.paper_case(24))
+    for header in ({"x": float("nan")}, {"x": object()}):
+        with pytest.raises(ProblemFileError, match="not JSON-ready"):
+            save_problem(foot, tmp_path / "p.json", header=header)
+    assert not list(tmp_path.iterdir())

@@ -296,8 +296,6 @@ def test_sweep_refuses_bad_grid_specs(workdir, flag, spec):
     refused(argv, files={out: b"keep me\n", workdir / "grid.csv.partial": None})
 
 
-@pytest.mark.xfail(reason="KNOWN, sweep specs (H2's sweep/specs.py): decimal.Decimal "
-                   "accepts a trailing underscore, so '0_' is read as 0", strict=False)
 @pytest.mark.parametrize("spec", ["0_", "1_:2:1"])
 def test_sweep_refuses_decimal_only_specs(workdir, spec):
     out = workdir / "dec.csv"

@@ -90,6 +90,19 @@ def _factor(H: np.ndarray) -> np.ndarray:
     return np.sqrt(lam[keep])[:, None] * V[:, keep].T
 
 
+def _check_number_type(name: str, value) -> None:
+    """Numbers only, as :class:`footqp.LoadCase`: a boolean, a string or a complex number
+    is not one (float() would take ``True`` for 1 and ``"3"`` for 3)."""
+    leaves = value.values() if isinstance(value, Mapping) else (
+        np.asarray(value, dtype=object).ravel().tolist()
+        if not isinstance(value, (str, bytes)) else [value])
+    for v in leaves:
+        if isinstance(v, (bool, np.bool_, str, bytes, complex, np.complexfloating)) or not (
+                isinstance(v, (int, float, np.number))):
+            raise BlockError(f"{name} = {value!r}: must be numbers, not "
+                             f"{type(v).__name__}")
+
+
 class _Parameters(Mapping):
     """Read-only name -> cvxpy Parameter; an unknown name is a clear error."""
 
@@ -261,10 +274,25 @@ class FootBlock:
             message names the offending term.
         """
         cp = _import_cvxpy()
-        terms = [] if energy is None else (list(energy) if isinstance(energy, (list, tuple))
-                                           else [energy])
+        if energy is None:
+            terms = []
+        elif isinstance(energy, (list, tuple, Iterator)):
+            terms = list(energy)  # a generator of terms is read once, here
+        else:
+            terms = [energy]
+        if isinstance(constraints, cp.constraints.constraint.Constraint):
+            constraints = [constraints]
+        constraints = list(constraints)  # a generator would be used up by the checks
         for i, t in enumerate(terms):
-            t = cp.Constant(t) if not isinstance(t, cp.Expression) else t
+            if not isinstance(t, cp.Expression):
+                if isinstance(t, (bool, np.bool_)) or not isinstance(t, (int, float,
+                                                                         np.number)):
+                    raise BlockError(f"energy term {i} is {type(t).__name__} {t!r}: it must "
+                                     "be a cvxpy expression (or a number)")
+                if not math.isfinite(float(t)):
+                    raise BlockError(f"energy term {i} = {t!r} is not finite")
+                t = cp.Constant(float(t))
+                terms[i] = t
             if not t.is_scalar():
                 raise BlockError(f"energy term {i} has shape {t.shape}; it must be a scalar")
             if not t.is_convex():
@@ -275,6 +303,9 @@ class FootBlock:
                                  "non-affinely (e.g. a product of two Parameters); cvxpy "
                                  "would recompile on every solve and requires_grad fails")
         for i, c in enumerate(constraints):
+            if not isinstance(c, cp.constraints.constraint.Constraint):
+                raise BlockError(f"constraint {i} is {type(c).__name__} {c!r}, not a cvxpy "
+                                 "constraint (write it with cvxpy expressions: x <= 1, ...)")
             if not c.is_dcp():
                 raise BlockError(f"constraint {i} ({c}) is not DCP")
             if not c.is_dcp(dpp=True):
@@ -317,7 +348,10 @@ class FootBlock:
     def _set(self, values: Mapping) -> None:
         items = self.parameters
         for name, value in values.items():
+            _check_number_type(name, value)
             if name == "beta_deg":
+                if np.ndim(value) != 0:
+                    raise BlockError(f"beta_deg = {value!r}: must be one number (degrees)")
                 beta = float(value)
                 if not -45.0 < beta < 45.0:
                     raise BlockError(f"beta_deg = {value!r}: must lie in (-45, 45) degrees")

@@ -24,7 +24,9 @@ import io
 import json
 import os
 import re
-import tempfile
+import secrets
+import stat
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -41,6 +43,7 @@ __all__ = [
     "ProblemFileError",
     "contact_problem_header",
     "load_problem",
+    "problem_bytes",
     "save_problem",
 ]
 
@@ -164,15 +167,51 @@ def _format_of(path: Path, fmt: str | None) -> str:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path``: a temporary file beside the target, renamed on success.
+
+    * A symlink is written through: its target is replaced, the link kept.
+    * An existing target that is not a regular file (``/dev/null``, a FIFO) is
+      written into, never renamed over (renaming would replace the device node).
+    * A new file gets the usual permissions (``0o666`` less the umask), an
+      existing one keeps its own; the data is flushed to disk before the rename.
+    """
     path = Path(path)
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise ProblemFileError(f"cannot write {str(path)!r} ({exc.strerror or exc})") from None
+    if st is not None and stat.S_ISDIR(st.st_mode):
+        raise ProblemFileError(f"cannot write {str(path)!r}: it is a directory")
+    if st is not None and not stat.S_ISREG(st.st_mode):  # a device or FIFO: write into it
+        with open(path, "wb") as fh:
+            fh.write(data)
+        return
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise ProblemFileError(f"cannot write {str(path)!r}: directory {str(parent)!r} "
                                "does not exist")
-    fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
+    mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666
+    for _attempt in range(100):
+        tmp = parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+        try:
+            # os.open applies the umask to a new file, as open() does
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
+            break
+        except FileExistsError:  # pragma: no cover - a 32-bit random name taken
+            continue
+    else:  # pragma: no cover
+        raise ProblemFileError(f"cannot create a temporary file beside {str(path)!r}")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        if st is not None:
+            os.chmod(tmp, mode)  # the target's own mode, whatever the umask
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -220,6 +259,21 @@ def save_problem(qp, path, *, format: str | None = None, name: str | None = None
     Path
         ``path``.
     """
+    qp, extra = _problem_and_header(qp, name, header)
+    path = Path(path)
+    fmt = _format_of(path, format)
+    _atomic_write(path, _encode(qp, fmt, extra))
+    return path
+
+
+def problem_bytes(qp, format: str, *, name: str | None = None,
+                  header: Mapping[str, Any] | None = None) -> bytes:
+    """The bytes :func:`save_problem` would write (e.g. for stdout); same arguments."""
+    qp, extra = _problem_and_header(qp, name, header)
+    return _encode(qp, _format_of(Path("-"), format), extra)
+
+
+def _problem_and_header(qp, name, header):
     from .assembly import AssembledFoot
 
     extra: dict[str, Any] = {}
@@ -233,9 +287,16 @@ def save_problem(qp, path, *, format: str | None = None, name: str | None = None
         qp = dataclasses.replace(qp, name=str(name))
     if header:
         extra.update(header)
-    path = Path(path)
-    fmt = _format_of(path, format)
+    return qp, extra
+
+
+def _encode(qp: QuadraticProgram, fmt: str, extra: Mapping[str, Any]) -> bytes:
     head = _header(qp, extra)
+    try:
+        json.dumps(head, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ProblemFileError(f"the header is not JSON-ready (finite numbers, text, lists "
+                               f"and string-keyed tables only): {exc}") from None
     if fmt == "json":
         doc = dict(head)
         for key in _ARRAYS:
@@ -247,40 +308,137 @@ def save_problem(qp, path, *, format: str | None = None, name: str | None = None
                  names=np.array(list(qp.names), dtype=str),
                  **{k: np.asarray(getattr(qp, k)) for k in _ARRAYS})
         data = buf.getvalue()
-    _atomic_write(path, data)
-    return path
+    return data
 
 
 # ------------------------------------------------------------------- reading
-def _check_header(head: Mapping[str, Any], where: str) -> None:
+#: Largest file :func:`load_problem` reads (a dense n = 2000 problem in JSON is ~80 MB).
+MAX_FILE_BYTES = 1 << 28
+
+
+def _read_bytes(path: Path, where: str) -> bytes:
+    """The file's bytes; a device (``/dev/zero`` never ends) or a huge file is refused."""
+    st = os.stat(path)  # OSError (missing, unreadable) is the caller's, as documented
+    if stat.S_ISDIR(st.st_mode):
+        raise ProblemFileError(f"{where}: is a directory, not a problem file")
+    if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode):
+        raise ProblemFileError(f"{where}: is a device, not a problem file")
+    with open(path, "rb") as fh:
+        raw = fh.read(MAX_FILE_BYTES + 1)
+    if len(raw) > MAX_FILE_BYTES:
+        raise ProblemFileError(f"{where}: larger than {MAX_FILE_BYTES} bytes, not read")
+    return raw
+
+
+def _no_duplicate_keys(pairs):
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise ProblemFileError(f"key {k!r} appears twice")
+        out[k] = v
+    return out
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _check_header(head, where: str) -> None:
+    if not isinstance(head, Mapping):
+        raise ProblemFileError(f"{where}: not a footqp problem file (the header is not a "
+                               "JSON object)")
     if head.get("format") != FORMAT:
         raise ProblemFileError(f"{where}: not a footqp problem file (format "
                                f"{head.get('format')!r}, expected {FORMAT!r})")
     version = head.get("format_version")
-    if not isinstance(version, int) or not 1 <= version <= FORMAT_VERSION:
+    if not _is_int(version) or not 1 <= version <= FORMAT_VERSION:
         raise ProblemFileError(f"{where}: format_version {version!r} is not supported "
                                f"(this footqp reads versions 1..{FORMAT_VERSION})")
+    for key in ("n", "m_eq", "m_in"):
+        if key in head and (not _is_int(head[key]) or head[key] < 0):
+            raise ProblemFileError(f"{where}: field {key!r} = {head[key]!r} must be a "
+                                   "non-negative integer")
+    if "names_given" in head and not isinstance(head["names_given"], bool):
+        raise ProblemFileError(f"{where}: field 'names_given' = {head['names_given']!r} "
+                               "must be true or false")
+    if "name" in head and not isinstance(head["name"], str):
+        raise ProblemFileError(f"{where}: field 'name' = {head['name']!r} must be a string")
 
 
-def _build(arrays: Mapping[str, Any], names, name: str, where: str) -> QuadraticProgram:
-    try:
-        data = {k: np.asarray(arrays[k], dtype=float) for k in _ARRAYS}
-    except KeyError as exc:
-        raise ProblemFileError(f"{where}: field {exc.args[0]!r} is missing") from None
-    except (TypeError, ValueError) as exc:
-        raise ProblemFileError(f"{where}: a matrix field is not numeric ({exc})") from None
-    n = data["q"].shape[0] if data["q"].ndim == 1 else -1
+def _json_numbers(value, key: str, where: str, depth: int = 0):
+    """Check a JSON array field leaf by leaf: numbers only (``true`` is not 1)."""
+    if isinstance(value, list):
+        if depth >= 2:
+            raise ProblemFileError(f"{where}: field {key!r} is nested deeper than a matrix")
+        for v in value:
+            _json_numbers(v, key, where, depth + 1)
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ProblemFileError(f"{where}: field {key!r} holds {value!r}; every entry must "
+                               "be a number")
+    if isinstance(value, int) and abs(value) > 2**1023:
+        raise ProblemFileError(f"{where}: field {key!r} holds an integer beyond the range "
+                               "of a double")
+
+
+_NDIM = {"P": 2, "q": 1, "A": 2, "b": 1, "G": 2, "h": 1, "lb": 1}
+
+
+def _build(arrays: Mapping[str, Any], names, name: str, head: Mapping[str, Any],
+           where: str) -> QuadraticProgram:
+    data = {}
+    for k in _ARRAYS:
+        if k not in arrays:
+            raise ProblemFileError(f"{where}: field {k!r} is missing")
+        raw = arrays[k]
+        if isinstance(raw, np.ndarray):
+            if raw.dtype.kind not in "iuf":  # no booleans, complex, text or objects
+                raise ProblemFileError(f"{where}: field {k!r} has dtype {raw.dtype}; it "
+                                       "must hold real numbers")
+        else:
+            _json_numbers(raw, k, where)
+        try:
+            arr = np.asarray(raw, dtype=float)
+        except (TypeError, ValueError):
+            raise ProblemFileError(f"{where}: field {k!r} is not a rectangular array of "
+                                   "numbers (rows of different lengths?)") from None
+        if arr.ndim != _NDIM[k] and not (arr.size == 0 and k in ("A", "G")):
+            # QuadraticProgram would reshape a flat A or G: a tampered shape is an error
+            raise ProblemFileError(f"{where}: field {k!r} has shape {arr.shape}; it must "
+                                   f"be {'a matrix' if _NDIM[k] == 2 else 'a vector'}")
+        data[k] = arr
+    n = data["q"].shape[0]
     for key in ("A", "G"):
         if data[key].size == 0:
-            data[key] = data[key].reshape(0, max(n, 0))
+            data[key] = data[key].reshape(0, n)
+        elif data[key].shape[1] != n:  # QuadraticProgram would reshape it silently
+            raise ProblemFileError(f"{where}: field {key!r} has shape {data[key].shape}; "
+                                   f"it needs {n} columns (one per variable)")
     try:
-        return QuadraticProgram(**data, names=tuple(str(s) for s in names), name=str(name))
+        qp = QuadraticProgram(**data, names=tuple(str(s) for s in names), name=str(name))
     except ValueError as exc:
         raise ProblemFileError(f"{where}: {exc}") from None
+    for key, value in (("n", qp.n), ("m_eq", qp.m_eq), ("m_in", qp.m_in)):
+        if key in head and head[key] != value:
+            raise ProblemFileError(f"{where}: the header says {key} = {head[key]}, the "
+                                   f"arrays have {value}")
+    if names and len(names) != qp.n:
+        raise ProblemFileError(f"{where}: {len(names)} variable names for {qp.n} variables")
+    try:
+        qp.check_convex()
+    except ValueError as exc:
+        raise ProblemFileError(f"{where}: {exc}") from None
+    return qp
 
 
 def load_problem(path, *, with_header: bool = False):
     """Read a problem written by :func:`save_problem` (JSON or ``.npz``, told by content).
+
+    Nothing is unpickled (``.npz`` arrays are read with ``allow_pickle=False``), and the
+    file is read strictly: every matrix entry a number (no booleans, complex, text or
+    integers beyond a double), the shapes those of the standard form and of the
+    header's ``n``, ``m_eq``, ``m_in``, one name per variable, no key twice, ``P``
+    symmetric positive semidefinite.
 
     Returns
     -------
@@ -297,27 +455,40 @@ def load_problem(path, *, with_header: bool = False):
         The file cannot be read.
     """
     path = Path(path)
-    raw = path.read_bytes()
     where = str(path)
+    raw = _read_bytes(path, where)
     if raw[:2] == b"PK":  # a zip archive: .npz
         try:
             with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
                 files = {k: npz[k] for k in npz.files}
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
             raise ProblemFileError(f"{where}: unreadable .npz ({exc})") from None
+        odd = sorted(k for k, v in files.items() if not isinstance(v, np.ndarray))
+        if odd:  # numpy hands back the raw bytes of a member that is not an .npy array
+            raise ProblemFileError(f"{where}: member(s) {odd} of the .npz are not arrays")
         if "header" not in files:
             raise ProblemFileError(f"{where}: field 'header' is missing")
+        header = files["header"]
+        if header.ndim != 0 or header.dtype.kind != "U":
+            raise ProblemFileError(f"{where}: field 'header' must be one JSON text")
         try:
-            head = json.loads(str(files["header"]))
-        except json.JSONDecodeError as exc:
+            head = json.loads(str(header), object_pairs_hook=_no_duplicate_keys)
+        except (json.JSONDecodeError, RecursionError, ProblemFileError) as exc:
             raise ProblemFileError(f"{where}: header is not JSON ({exc})") from None
         _check_header(head, where)
-        names = files["names"].tolist() if "names" in files else []
+        names = []
+        if "names" in files:
+            nm = files["names"]
+            if nm.ndim != 1 or (nm.size and nm.dtype.kind != "U"):
+                raise ProblemFileError(f"{where}: field 'names' must be a vector of text")
+            names = nm.tolist()
     else:
         try:
-            doc = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            doc = json.loads(raw.decode("utf-8"), object_pairs_hook=_no_duplicate_keys)
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
             raise ProblemFileError(f"{where}: neither JSON nor .npz ({exc})") from None
+        except ProblemFileError as exc:
+            raise ProblemFileError(f"{where}: {exc}") from None
         if not isinstance(doc, dict):
             raise ProblemFileError(f"{where}: not a footqp problem file (not a JSON object)")
         _check_header(doc, where)
@@ -330,5 +501,5 @@ def load_problem(path, *, with_header: bool = False):
             raise ProblemFileError(f"{where}: field 'variables' must be a list of "
                                    "{\"name\": ...} objects")
         names = [v["name"] for v in variables] if head.get("names_given", True) else []
-    qp = _build(files, names, head.get("name", ""), where)
+    qp = _build(files, names, head.get("name", ""), head, where)
     return (qp, head) if with_header else qp

@@ -25,6 +25,8 @@ def _finite(name: str, value) -> float:
         raise LoadCaseError(name, value, "must be a number, not a string")
     try:
         v = float(value)
+    except OverflowError:  # an int beyond the range of a double
+        raise LoadCaseError(name, value, "must be finite (it overflows a double)") from None
     except (TypeError, ValueError):
         raise LoadCaseError(name, value, "is not a number") from None
     if not math.isfinite(v):

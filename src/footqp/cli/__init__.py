@@ -26,6 +26,7 @@ from ..errors import FootqpError
 from ._common import (
     COMMANDS,
     EXIT_ERROR,
+    EXIT_INTERRUPTED,
     EXIT_MISSING_DEPENDENCY,
     EXIT_OK,
     ArgumentParser,
@@ -109,6 +110,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_MISSING_DEPENDENCY
     except BrokenPipeError:  # pragma: no cover - e.g. `footqp reproduce | head`
         return EXIT_OK
+    except KeyboardInterrupt:  # Ctrl-C: one line, no traceback (outputs are atomic)
+        print("footqp: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except OSError as exc:  # e.g. --plots into a directory that cannot be written
         print(f"footqp: error: {exc}", file=sys.stderr)
         return EXIT_ERROR

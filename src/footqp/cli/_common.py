@@ -12,6 +12,7 @@ from collections.abc import Callable
 __all__ = [
     "COMMANDS",
     "EXIT_ERROR",
+    "EXIT_INTERRUPTED",
     "EXIT_MISSING_DEPENDENCY",
     "EXIT_OK",
     "ArgumentParser",
@@ -29,6 +30,8 @@ COMMANDS: list[Registrar] = []
 EXIT_OK = 0
 EXIT_ERROR = 2
 EXIT_MISSING_DEPENDENCY = 1
+#: Ctrl-C (128 + SIGINT), as a shell reports it.
+EXIT_INTERRUPTED = 130
 
 
 def command(register: Registrar) -> Registrar:
@@ -40,6 +43,7 @@ def command(register: Registrar) -> Registrar:
 def _print_help(parser: argparse.ArgumentParser) -> Callable[[argparse.Namespace], int]:
     def handler(_args: argparse.Namespace) -> int:
         parser.print_help(sys.stderr)
+        print(f"footqp: error: give a command (see `{parser.prog} --help`)", file=sys.stderr)
         return EXIT_ERROR
 
     return handler

@@ -28,7 +28,8 @@ def _register_export(sub) -> None:
     p.add_argument("--format", metavar="json|npz",
                    help="file format (default: from the suffix of --out)")
     p.add_argument("--out", required=True, metavar="FILE",
-                   help="file to write (replaced atomically)")
+                   help="file to write (replaced atomically; a symlink is written through); "
+                   "- writes to stdout (then give --format)")
     p.add_argument("--name", metavar="TEXT",
                    help="problem name kept in the file (default: the parameter set and the "
                    "load case)")
@@ -36,22 +37,33 @@ def _register_export(sub) -> None:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    import os
+    import sys
     from pathlib import Path
 
     from ..assembly import assemble
-    from ..export import FORMATS, ProblemFileError, save_problem
+    from ..export import FORMATS, ProblemFileError, problem_bytes, save_problem
     from ..parameters import load_parameters
 
     fmt = args.format
     if fmt is not None and fmt not in FORMATS:
         raise ProblemFileError(f"--format {fmt!r}: must be 'json' or 'npz'")
+    to_stdout = args.out == "-"
     out = Path(args.out)
-    if fmt is None and out.suffix.lower().lstrip(".") not in FORMATS:
+    if to_stdout:
+        if fmt is None:
+            raise ProblemFileError("--out -: give --format json|npz for stdout")
+    elif fmt is None and out.suffix.lower().lstrip(".") not in FORMATS:
         raise ProblemFileError(
             f"--out {args.out!r}: give --format json|npz or name the file *.json / *.npz"
         )
-    if out.is_dir():
+    if not to_stdout and out.is_dir():
         raise ProblemFileError(f"--out {args.out!r} is a directory")
+    params_path = Path(args.params)
+    if (not to_stdout and params_path.is_file() and out.exists()
+            and os.path.samefile(params_path, out)):
+        raise ProblemFileError(f"--out {args.out!r} is the --params file: refusing to "
+                               "overwrite an input")
     params = load_parameters(args.params)
     case, label = labelled_load_case(args, params)
     foot = assemble(params, case)
@@ -59,7 +71,14 @@ def _cmd_export(args: argparse.Namespace) -> int:
     name = args.name
     if name is None:
         name = f"footqp {params.name} " + (f"{label}: " if label else "") + case.describe()
+    fmt = fmt or out.suffix.lower().lstrip(".")
+    summary = (f"({fmt}: n = {qp.n}, {qp.m_eq} equality and {qp.m_in} inequality rows)")
+    if to_stdout:
+        sys.stdout.flush()
+        sys.stdout.buffer.write(problem_bytes(foot, fmt, name=name))
+        sys.stdout.buffer.flush()
+        print(f"wrote the problem to stdout {summary}", file=sys.stderr)
+        return EXIT_OK
     save_problem(foot, out, format=fmt, name=name)
-    print(f"wrote {out} ({fmt or out.suffix.lower().lstrip('.')}: n = {qp.n}, "
-          f"{qp.m_eq} equality and {qp.m_in} inequality rows)")
+    print(f"wrote {out} {summary}")
     return EXIT_OK

@@ -28,6 +28,11 @@ def _floor_offsets(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from None
 
 
+def _num(value: float) -> str:
+    """Four decimals, as the table; scientific beyond 1e6 (a 300-digit number is no help)."""
+    return f"{value:.4f}" if abs(value) < 1e6 else f"{value:.4e}"
+
+
 @command
 def _register_solve(sub) -> None:
     p = sub.add_parser(
@@ -90,8 +95,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         + (["R0 < 0"] if bil.R0 < 0 else [])
     )
     print("paper's bilateral solution (eq. 21): R = ["
-          + ", ".join(f"{v:.4f}" for v in bil.R) + "], T = ["
-          + ", ".join(f"{v:.4f}" for v in bil.T) + f"], M = {bil.M:.4f}"
+          + ", ".join(_num(v) for v in bil.R) + "], T = ["
+          + ", ".join(_num(v) for v in bil.T) + f"], M = {_num(bil.M)}"
           + (f"  INVALID: {flags}" if flags else "  (valid: equals the contact solution)"))
     if jac is not None:
         print("derivatives (rows: outputs, non-dimensional; columns: per unit of the input)")

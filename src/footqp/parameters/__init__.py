@@ -43,6 +43,36 @@ def available_parameter_sets() -> tuple[str, ...]:
     )
 
 
+#: Largest parameter file read (the packaged one is 4 kB): a device or a huge file
+#: is refused instead of read into memory.
+MAX_FILE_BYTES = 1 << 20
+_BOM = b"\xef\xbb\xbf"
+
+
+def _read_regular_file(path: Path, text_name: str) -> bytes:
+    """The bytes of a regular file of at most :data:`MAX_FILE_BYTES` (symlinks followed).
+
+    A FIFO would block and ``/dev/zero`` would never end: only regular files are read.
+    """
+    import stat
+
+    not_regular = "is not a regular file (a device, FIFO or socket)"
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):  # before open(): a FIFO blocks there
+            raise ParameterError("<file>", text_name, not_regular)
+        with open(path, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise ParameterError("<file>", text_name, not_regular)
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ParameterError("<file>", text_name, f"cannot be read ({reason})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ParameterError("<file>", text_name,
+                             f"is larger than {MAX_FILE_BYTES} bytes: not a parameter file")
+    return raw
+
+
 def load_parameters(name_or_path: str | os.PathLike = "salathe1986") -> FootParameters:
     """Load a packaged parameter set by name, or a TOML file by path.
 
@@ -77,11 +107,9 @@ def load_parameters(name_or_path: str | os.PathLike = "salathe1986") -> FootPara
     if path.suffix == ".toml" or path.exists():
         if path.is_dir():
             raise ParameterError("<file>", text_name, "is a directory, not a TOML file")
-        try:
-            raw = path.read_bytes()
-        except OSError as exc:
-            reason = exc.strerror or str(exc)
-            raise ParameterError("<file>", text_name, f"cannot be read ({reason})") from None
+        raw = _read_regular_file(path, text_name)
+        if raw.startswith(_BOM):  # Windows editors write one; TOML text is UTF-8 without it
+            raw = raw[len(_BOM):]
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError as exc:
@@ -109,11 +137,26 @@ def parameters_from_toml(text: str) -> FootParameters:
     return FootParameters.from_dict(data)
 
 
+def _toml_string(text: str) -> str:
+    """A TOML basic string: quotes, backslashes and every control character escaped
+    (TOML forbids raw control characters, newlines and DEL inside a basic string)."""
+    out = []
+    for ch in text:
+        code = ord(ch)
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def _fmt(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return _toml_string(value)
     if isinstance(value, int):
         return str(value)
     if isinstance(value, float):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -168,6 +169,12 @@ class Joint:
         where = f"proximal_joints[{self.name!r}]"
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError(where + ".name", self.name, "must be a non-empty string")
+        if not _JOINT_NAME.fullmatch(self.name):
+            # names are typed back: `--jacobian joint_alpha_deg:<name>,...`, TOML keys
+            raise ParameterError(
+                where + ".name", self.name, "must be a letter followed by letters, digits, "
+                "'_', '-' or '.' (no spaces, commas or colons)",
+            )
         rays = self.rays
         if isinstance(rays, np.ndarray):
             rays = rays.tolist()
@@ -195,6 +202,10 @@ class Joint:
                 raise ParameterError(f"{where}.{attr}", vals, "must be finite")
             object.__setattr__(self, attr, tuple(vals))
         object.__setattr__(self, "rays", rays)
+
+
+#: A joint name: typed back in ``joint_alpha_deg:<name>`` lists and TOML keys.
+_JOINT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.\-]*")
 
 
 # ------------------------------------------------------------ strict types
@@ -243,7 +254,11 @@ def _numbers(name: str, value, depth: int, _at: str = "") -> list:
             raise ParameterError(
                 name, value, f"{where}must be a number, not {_describe_type(value)}"
             )
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # a TOML integer beyond the range of a double
+            raise ParameterError(name, value, f"{where}must be finite (it overflows a "
+                                 "double)") from None
     if isinstance(value, np.ndarray):
         if value.dtype.kind not in "iuf":
             raise ParameterError(name, value.tolist(), f"must hold numbers (dtype {value.dtype})")
@@ -409,6 +424,15 @@ class FootParameters:
             )
         if self.aponeurosis_length_cm is None and np.any(self.head_x_cm - self.heel_x_cm <= 0):
             raise ParameterError("heel_x_cm", self.heel_x_cm, "gives a non-positive l_p")
+        dz = np.diff(self.head_z_cm)
+        if not (np.all(dz > 0) or np.all(dz < 0)):
+            # the rays lie side by side (Fig. 3): equal z would make beta act on no head
+            # and crossing rays are not a foot; a mirrored (left) foot has z decreasing
+            raise ParameterError(
+                "head_z_cm", self.head_z_cm.tolist(),
+                "the heads must lie side by side, ray 1 to ray 5 in order across the foot "
+                "(strictly increasing, or strictly decreasing for a mirrored foot)",
+            )
         if np.any(self.metatarsal_base_y_cm <= 0):
             raise ParameterError(
                 "metatarsal_base_y_cm",

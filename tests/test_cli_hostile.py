@@ -1,0 +1,177 @@
+"""Hostile paths and files on the command line: devices, FIFOs, symlinks, byte-order marks,
+inputs named as outputs, stdout, Ctrl-C, a command without its subcommand.
+
+Each refusal: exit 2, exactly one ``footqp: error:`` line naming the input, no traceback,
+no file touched.  Each acceptance: the answer of a plain file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import footqp
+from footqp.cli import main
+from footqp.export import load_problem
+from footqp.parameters import parameters_to_toml
+
+PARAMS = footqp.load_parameters("salathe1986")
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_refused(code: int, err: str, needle: str) -> None:
+    assert code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("footqp: error:")]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert needle in lines[0], lines[0]
+
+
+@pytest.fixture()
+def toml(tmp_path) -> Path:
+    path = tmp_path / "p.toml"
+    path.write_text(parameters_to_toml(PARAMS), encoding="utf-8")
+    return path
+
+
+def _solve_json(capsys, *argv: str) -> dict:
+    code, out, err = run(capsys, "solve", "--case", "24", "--json", *argv)
+    assert code == 0, err
+    return json.loads(out)
+
+
+# --------------------------------------------------------------- parameter files
+def test_params_from_a_fifo_or_device_is_refused_without_blocking(capsys, tmp_path):
+    """A FIFO would block open() and /dev/zero would never end: refused before reading."""
+    fifo = tmp_path / "p.toml"
+    os.mkfifo(fifo)
+    for path in (fifo, Path("/dev/zero")):
+        code, _, err = run(capsys, "solve", "--case", "1", "--params", str(path))
+        assert_refused(code, err, "is not a regular file")
+
+
+def test_params_too_large_is_refused(capsys, tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_bytes(b"# " + b"x" * (1 << 20) + b"\n")
+    code, _, err = run(capsys, "params", "show", str(big))
+    assert_refused(code, err, "is larger than")
+
+
+def test_params_with_a_byte_order_mark_or_through_a_symlink_load(capsys, tmp_path, toml):
+    ref = _solve_json(capsys, "--params", str(toml))
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + toml.read_bytes())
+    link = tmp_path / "link.toml"
+    link.symlink_to(toml)
+    for path in (bom, link):
+        got = _solve_json(capsys, "--params", str(path))
+        assert (got["R"], got["T"], got["M"]) == (ref["R"], ref["T"], ref["M"])
+
+
+def test_params_integer_beyond_a_double_is_refused(capsys, tmp_path, toml):
+    text = toml.read_text().replace("total_load_N = 350.0", "total_load_N = 1" + "0" * 400)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    code, _, err = run(capsys, "solve", "--case", "1", "--params", str(bad))
+    assert_refused(code, err, "'total_load_N'")
+
+
+# ------------------------------------------------------------------------- export
+def test_export_into_a_device_writes_into_it(capsys, tmp_path):
+    """Renaming over /dev/null (as root) would replace the device node by a file."""
+    if os.geteuid() != 0:
+        pytest.skip("mknod needs root")
+    node = tmp_path / "null.json"
+    os.mknod(node, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    code, _, err = run(capsys, "export", "--case", "24", "--out", str(node))
+    assert code == 0, err
+    assert stat.S_ISCHR(os.stat(node).st_mode)
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_export_writes_through_a_symlink(capsys, tmp_path):
+    target = tmp_path / "target.json"
+    link = tmp_path / "link.json"
+    link.symlink_to(target.name)
+    code, _, err = run(capsys, "export", "--case", "24", "--out", str(link))
+    assert code == 0, err
+    assert link.is_symlink() and target.is_file()
+    assert load_problem(link).n == 10
+
+
+def test_export_file_modes(capsys, tmp_path):
+    """A new file gets 0o666 less the umask (not mkstemp's private 0o600); a replaced
+    file keeps its own mode."""
+    new = tmp_path / "new.json"
+    old_umask = os.umask(0o022)
+    try:
+        assert run(capsys, "export", "--case", "24", "--out", str(new))[0] == 0
+        assert stat.S_IMODE(os.stat(new).st_mode) == 0o644
+        os.chmod(new, 0o640)
+        assert run(capsys, "export", "--case", "1", "--out", str(new))[0] == 0
+        assert stat.S_IMODE(os.stat(new).st_mode) == 0o640
+    finally:
+        os.umask(old_umask)
+
+
+def test_export_refuses_to_overwrite_its_parameter_file(capsys, tmp_path, toml):
+    before = toml.read_bytes()
+    link = tmp_path / "alias.json"
+    link.symlink_to(toml)
+    for out in (toml, link):
+        code, _, err = run(capsys, "export", "--case", "24", "--params", str(toml),
+                           "--out", str(out), "--format", "json")
+        assert_refused(code, err, "--params file")
+    assert toml.read_bytes() == before
+
+
+def test_export_to_stdout(capsys, tmp_path):
+    code, out, err = run(capsys, "export", "--case", "24", "--out", "-", "--format", "json")
+    assert code == 0, err
+    doc = json.loads(out)
+    file = tmp_path / "p.json"
+    assert run(capsys, "export", "--case", "24", "--out", str(file))[0] == 0
+    assert doc == json.loads(file.read_text())
+    assert not Path("-").exists()
+    code, _, err = run(capsys, "export", "--case", "24", "--out", "-")
+    assert_refused(code, err, "--format")
+
+
+# ---------------------------------------------------------------- whole commands
+@pytest.mark.parametrize("argv", [[], ["params"], ["plot"]])
+def test_a_command_without_its_subcommand_is_one_error_line(capsys, argv):
+    code, _, err = run(capsys, *argv)
+    assert_refused(code, err, "give a command")
+
+
+def test_ctrl_c_is_one_line_and_exit_130():
+    """SIGINT while a command computes: ``footqp: interrupted``, exit 130, no traceback."""
+    code = ("import time, footqp.cli, footqp.contact as c\n"
+            "def slow(*a, **k):\n"
+            "    print('ready', flush=True); time.sleep(30)\n"
+            "c.solve = slow\n"
+            "raise SystemExit(footqp.cli.main(['solve', '--case', '24']))\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert err.strip() == "footqp: interrupted"
