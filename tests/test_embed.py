@@ -285,3 +285,70 @@ def test_bad_input(params):
     with pytest.raises(BlockError, match="not convex"):
         block.compose(energy=-cp.sum_squares(block.R))
     assert "requires_grad" in GRADIENT_OPTIONS
+
+
+def test_compose_uses_every_constraint_of_a_generator(params):
+    """A generator of constraints was used up by the DCP checks and then silently
+    dropped from the problem."""
+    block = cvxpy_block(params, CASES["heel share"])
+    cap = 0.1
+    prob = block.compose(constraints=(c for c in [block.R[0] <= cap]))
+    assert len(prob.constraints) == len(block.constraints) + 1
+    prob.solve(solver="CLARABEL")
+    assert block.R.value[0] <= cap + 1e-7
+    prob = block.compose(energy=(t for t in [cp.sum_squares(block.R)]))
+    assert len(prob.objective.args[0].args) >= 2
+
+
+@pytest.mark.parametrize("bad", [True, np.bool_(False), "R <= 1", 1.0])
+def test_compose_refuses_what_is_not_a_constraint(params, bad):
+    block = cvxpy_block(params, CASES["heel share"])
+    with pytest.raises(BlockError, match="not a cvxpy constraint"):
+        block.compose(constraints=[bad])
+
+
+@pytest.mark.parametrize("bad", ["abc", float("nan"), True, object()])
+def test_compose_refuses_what_is_not_an_energy(params, bad):
+    block = cvxpy_block(params, CASES["heel share"])
+    with pytest.raises(BlockError, match="energy term 0"):
+        block.compose(energy=[cp.sum(block.T), bad][1:])
+
+
+@pytest.mark.parametrize("values", [
+    {"beta_deg": True}, {"beta_deg": "3"}, {"beta_deg": 2 + 0j}, {"beta_deg": [1.0, 2.0]},
+    {"alpha_deg": True}, {"alpha_deg": "5"}, {"alpha_deg": [True] * 10},
+    {"heel_load": True}, {"heel_load": 0.5 + 0j}, {"floor_offset_cm": ["0"] * 5},
+])
+def test_set_takes_numbers_only_and_changes_nothing_on_error(params, values):
+    """As LoadCase: a boolean, a string or a complex number is not a number (float()
+    would take True for 1 and "3" for 3)."""
+    block = cvxpy_block(params, CASES["heel share"])
+    before = {k: np.copy(p.value) for k, p in block.parameters.items()}
+    with pytest.raises(BlockError, match="must be"):
+        block.set(**values)
+    for k, p in block.parameters.items():
+        assert np.array_equal(p.value, before[k]), k
+    with pytest.raises(footqp.errors.LoadCaseError):
+        footqp.LoadCase(**values, **({"alpha_deg": 1.0} if "alpha_deg" not in values else {}))
+
+
+def test_reset_block_equals_footqp_solve_on_random_cases(params):
+    """Seeded loop: set() then re-solve (no recompilation) = footqp.solve of the
+    block's load case, for heel share, moment and heel up, both kinematics and models."""
+    rng = np.random.default_rng(11)
+    for case in (CASES["heel share"], CASES["moment"], CASES["exact section"]):
+        block = cvxpy_block(params, case)
+        prob = block.problem()
+        for _ in range(3):
+            values = {"beta_deg": float(rng.uniform(-15, 15)),
+                      "alpha_deg": float(rng.uniform(0.5, 40))}
+            if "heel_load" in block.parameters:
+                values["heel_load"] = float(rng.uniform(0.0, 0.6))
+            if "moment" in block.parameters:
+                values["moment"] = float(rng.uniform(0.05, 0.5))
+            block.set(**values)
+            assert prob.is_dpp()
+            sol = block.solve()
+            ref = footqp.solve(params, block.load_case(), solver="active-set")
+            np.testing.assert_allclose(np.r_[sol.R, sol.T, sol.M, sol.R0],
+                                       np.r_[ref.R, ref.T, ref.M, ref.R0], rtol=0, atol=1e-9)

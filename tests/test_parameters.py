@@ -564,3 +564,42 @@ def test_hash_consistent_with_equality(foot_params):
     assert len({foot_params, other}) == 1
     changed = foot_params.replace(heel_x_cm=-3.0)
     assert changed != foot_params and len({foot_params, changed}) == 2
+
+
+# ------------------------------------------------- adversarial pass: text, names, numbers
+@pytest.mark.parametrize("name", ["a\nb", "nul\x00x", "del\x7f", 'q"uote\\back', "tab\tx",
+                                  "ünïcødé 足"])
+def test_toml_round_trip_of_any_text(foot_params, name):
+    """parameters_to_toml wrote control characters raw: the TOML did not parse back."""
+    p = foot_params.replace(name=name, notes="line 1\nline 2\r\n")
+    assert parameters_from_toml(parameters_to_toml(p)) == p
+
+
+@pytest.mark.parametrize("joint", ["a,b", "x:y", " talonavicular", "tal onav", "1st"])
+def test_joint_names_must_be_typable(foot_params, joint):
+    """`--jacobian joint_alpha_deg:<name>,...` splits at commas and strips spaces."""
+    j = foot_params.proximal_joints[-1]
+    joints = (*foot_params.proximal_joints[:-1],
+              Joint(name="talonavicular", rays=j.rays, x_cm=j.x_cm, y_cm=j.y_cm))
+    assert foot_params.replace(proximal_joints=joints) == foot_params
+    _raises_field(".name", lambda: Joint(name=joint, rays=j.rays, x_cm=j.x_cm, y_cm=j.y_cm),
+                  in_message="letter")
+
+
+@pytest.mark.parametrize("z", [[0.0] * 5, [0.0, 2.6, 2.6, 5.76, 6.92],
+                               [0.0, 4.32, 2.6, 5.76, 6.92]])
+def test_heads_lie_side_by_side(foot_params, z):
+    """Equal z makes beta act on no head; crossing rays are not a foot."""
+    _raises_field("head_z_cm", lambda: foot_params.replace(head_z_cm=z), in_message="side by side")
+    mirrored = foot_params.replace(head_z_cm=[-v for v in PRINTED_Z])  # a left foot
+    assert mirrored.head_z_cm[4] == -6.92
+
+
+@pytest.mark.parametrize("text", ["total_load_N = 1" + "0" * 400,
+                                  "heel_x_cm = -1" + "0" * 400])
+def test_integers_beyond_a_double(foot_params, text):
+    key = text.split(" =")[0]
+    toml = parameters_to_toml(foot_params)
+    line = next(ln for ln in toml.splitlines() if ln.startswith(key + " ="))
+    _raises_field(key, lambda: parameters_from_toml(toml.replace(line, text)),
+                  in_message="overflows")
