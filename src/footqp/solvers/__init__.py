@@ -101,7 +101,7 @@ CVXPY_PACKAGES: dict[str, str] = {
 
 def _registry() -> dict[str, SolverInfo]:
     reg = {
-        "clarabel": SolverInfo("clarabel", "clarabel_", ("clarabel", "scipy"),
+        "clarabel": SolverInfo("clarabel", "clarabel_", ("clarabel",),
                                "Clarabel interior point, own API"),
         "osqp": SolverInfo("osqp", "osqp_", ("osqp", "scipy"), "OSQP ADMM, own API"),
         "cvxpy": SolverInfo("cvxpy", "cvxpy_", ("cvxpy",), "cvxpy, its default QP solver"),
