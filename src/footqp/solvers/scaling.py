@@ -86,17 +86,20 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
         # a fixed point of Ruiz's iteration (|P_ij| <= sqrt(P_ii P_jj): unit diagonal,
         # off-diagonals <= 1), so the sweeps below only run for other matrices.
         diag = np.diag(P)
-        D = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
+        if diag.min() > 0:
+            D = 1.0 / np.sqrt(diag)
+        else:
+            D = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
         for _ in range(iterations):
             Ps = D[:, None] * P * D[None, :]
-            col = np.max(np.abs(Ps), axis=0)
-            if np.all(np.abs(col - 1.0) <= 1e-12) or not np.any(col):
+            col = np.abs(Ps).max(axis=0)
+            lo, hi = col.min(), col.max()
+            if (1.0 - 1e-12 <= lo and hi <= 1.0 + 1e-12) or hi == 0.0:
                 break
             D = D / np.sqrt(np.where(col > 0, col, 1.0))
             Ps = None
-        clipped = np.clip(D, 1e-4, 1e4)
-        if Ps is None or not np.array_equal(clipped, D):
-            D, Ps = clipped, None
+        if Ps is None or not (D.min() >= 1e-4 and D.max() <= 1e4):
+            D, Ps = np.clip(D, 1e-4, 1e4), None
         # Constraint rows get half a Ruiz step (1/sqrt of their norm), not unit
         # norm: with unit-norm rows Clarabel stalled (MaxIterations) on 3 of the
         # 1000 population problems of footqp.testsets; with half a step on none.
@@ -127,7 +130,7 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
     if Ps is None:
         Ps = D[:, None] * P * D[None, :]
     qs = D * qp.q
-    c = 1.0 / max(1.0, float(np.mean(np.max(np.abs(Ps), axis=0))), float(np.abs(qs).max()))
+    c = 1.0 / max(1.0, float(np.abs(Ps).max(axis=0).sum()) / n, float(np.abs(qs).max()))
     scaled = _derived_qp(
         qp,
         P=c * Ps,
@@ -146,9 +149,12 @@ def _derived_qp(qp: QuadraticProgram, **arrays) -> QuadraticProgram:
     factors (so of the same shapes, finite), set read-only without the copies and
     checks of its constructor (they cost as much as the scaling itself)."""
     out = object.__new__(QuadraticProgram)
-    for f in fields(QuadraticProgram):
-        value = arrays.get(f.name, getattr(qp, f.name))
+    for name in _QP_FIELDS:
+        value = arrays.get(name, getattr(qp, name))
         if isinstance(value, np.ndarray):
             value.setflags(write=False)
-        out.__dict__[f.name] = value
+        out.__dict__[name] = value
     return out
+
+
+_QP_FIELDS = tuple(f.name for f in fields(QuadraticProgram))
