@@ -92,3 +92,32 @@ def test_sigterm_exit_code_is_not_a_traceback_outside_the_solve(tmp_path):
     assert "interrupted by SIGTERM" in err
     assert not (tmp_path / "o.csv").exists()
     assert os.path.getsize(path) > 0
+
+
+def test_ctrl_c_to_the_process_group_with_workers(tmp_path):
+    """Ctrl-C in a terminal reaches the Dask workers too: still one line, 130, a valid dataset."""
+    pytest.importorskip("distributed")
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "parts"
+    proc = subprocess.Popen([sys.executable, "-c", _RUN, *_GRID, "--workers", "2",
+                             "--out", f"{out}/"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and proc.poll() is None:
+        tmps = [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+        # parts are kept once the client has taken their results in order: wait for a few
+        if tmps and len([p for p in tmps[0].iterdir() if p.suffix == ".parquet"]) >= 5:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # what the terminal does
+    _, err = proc.communicate(timeout=90)
+    assert proc.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    partial = tmp_path / "parts.partial"
+    assert lines[0].startswith("footqp: interrupted by SIGINT: the ") and str(partial) in lines[0]
+    n = int(lines[0].split("the ")[1].split(" rows")[0])
+    table = pq.read_table(partial)
+    assert table.num_rows == n > 0 and n % 4096 == 0  # whole blocks, in order
+    assert table.column("beta_deg").to_pylist()[:2] == [-40.0, -39.999]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["parts.partial"]

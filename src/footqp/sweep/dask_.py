@@ -10,8 +10,11 @@ output equals a serial run's.
 
 from __future__ import annotations
 
+import logging
 import os
 import re
+import signal
+import threading
 from collections import deque
 from collections.abc import Callable, Iterable
 
@@ -89,10 +92,22 @@ def dask_client(scheduler: str | None, workers: int | None):
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise SweepError(f"cannot reach the Dask scheduler at {scheduler!r} within "
                              f"{CONNECT_TIMEOUT_S:g} s: {first}") from None
-    cluster = distributed.LocalCluster(
-        n_workers=int(workers), threads_per_worker=1, processes=True,
-        dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},  # any free port
-    )
+    # Ctrl-C reaches the whole process group: the worker processes inherit SIGINT
+    # ignored (a disposition survives exec), so only this process reacts (one message,
+    # no tracebacks from the workers); the cluster is closed by the caller
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        cluster = distributed.LocalCluster(
+            n_workers=int(workers), threads_per_worker=1, processes=True,
+            dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},  # free port
+            # the workers' own log lines (cancelled tasks on an error or Ctrl-C, shutdown)
+            # are not for the user: task errors come back through the futures
+            silence_logs=logging.CRITICAL,
+        )
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     try:
         return distributed.Client(cluster), cluster
     except BaseException:
