@@ -415,6 +415,25 @@ def test_alpha_to_zero_is_decided_alike_by_every_path(foot_params, mode):
     assert verdicts[:11] == [True] * 11 and verdicts[11:] == [False] * 5
 
 
+def test_sweep_and_solve_cli_apply_the_same_rule(capsys, tmp_path):
+    """The CLI's sweep (solve_many underneath) and solve decide alpha -> 0 alike."""
+    from footqp.cli import main
+
+    for alpha, ok in (("1e-10", True), ("1e-12", False)):
+        out = tmp_path / f"a{alpha}.csv"
+        code_sweep = main(["sweep", "--no-progress", "--beta-deg", "0", "--alpha-deg", alpha,
+                           "--metatarsals", "rigid", "--out", str(out)])
+        _, err_sweep = capsys.readouterr()
+        code_solve = main(["solve", "--alpha-deg", alpha, "--metatarsals", "rigid"])
+        _, err_solve = capsys.readouterr()
+        assert (code_sweep == 0) == ok and (code_solve == 0) == ok, (err_sweep, err_solve)
+        if not ok:
+            for err in (err_sweep, err_solve):
+                assert "footqp: error:" in err and "undetermined" in err
+                assert "Traceback" not in err
+            assert not out.exists()
+
+
 def test_determinacy_rule_is_relative(foot_params):
     for case in (paper_case(24), LoadCase(alpha_deg=1e-10, metatarsals="rigid"),
                  LoadCase(alpha_deg=1e-12, metatarsals="rigid")):
