@@ -175,3 +175,14 @@ def test_ctrl_c_is_one_line_and_exit_130():
         proc.kill()
     assert proc.returncode == 130, err
     assert err.strip() == "footqp: interrupted"
+
+
+def test_names_too_long_are_one_error_line_naming_the_input(capsys, tmp_path):
+    long = str(tmp_path / ("a" * 300))
+    code, _, err = run(capsys, "solve", "--case", "1", "--params", long + ".toml")
+    assert_refused(code, err, "parameter '<file>'")
+    code, _, err = run(capsys, "export", "--case", "1", "--out", long + ".json")
+    assert_refused(code, err, "--out")
+    code, _, err = run(capsys, "export", "--case", "1", "--out", str(tmp_path / "no" / "x.json"))
+    assert_refused(code, err, "does not exist")
+    assert not list(tmp_path.iterdir())

@@ -195,17 +195,18 @@ def _atomic_write(path: Path, data: bytes) -> None:
         raise ProblemFileError(f"cannot write {str(path)!r}: directory {str(parent)!r} "
                                "does not exist")
     mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666
-    for _attempt in range(100):
-        tmp = parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-        try:
-            # os.open applies the umask to a new file, as open() does
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
-            break
-        except FileExistsError:  # pragma: no cover - a 32-bit random name taken
-            continue
-    else:  # pragma: no cover
-        raise ProblemFileError(f"cannot create a temporary file beside {str(path)!r}")
+    tmp = None
     try:
+        for _attempt in range(100):
+            tmp = parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+            try:
+                # os.open applies the umask to a new file, as open() does
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
+                break
+            except FileExistsError:  # pragma: no cover - a 32-bit random name taken
+                continue
+        else:  # pragma: no cover
+            raise ProblemFileError(f"cannot create a temporary file beside {str(path)!r}")
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -213,9 +214,12 @@ def _atomic_write(path: Path, data: bytes) -> None:
         if st is not None:
             os.chmod(tmp, mode)  # the target's own mode, whatever the umask
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    except BaseException as exc:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):  # name the file asked for, not the temporary one
+            raise ProblemFileError(f"cannot write {str(path)!r} "
+                                   f"({exc.strerror or exc})") from None
         raise
 
 

@@ -57,8 +57,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
         raise ProblemFileError(
             f"--out {args.out!r}: give --format json|npz or name the file *.json / *.npz"
         )
-    if not to_stdout and out.is_dir():
-        raise ProblemFileError(f"--out {args.out!r} is a directory")
+    if not to_stdout:
+        _check_out(out, args.out)
     params_path = Path(args.params)
     if (not to_stdout and params_path.is_file() and out.exists()
             and os.path.samefile(params_path, out)):
@@ -82,3 +82,21 @@ def _cmd_export(args: argparse.Namespace) -> int:
     save_problem(foot, out, format=fmt, name=name)
     print(f"wrote {out} {summary}")
     return EXIT_OK
+
+
+def _check_out(out, text: str) -> None:
+    """Refuse an --out that cannot be written, before anything is computed."""
+    import os
+
+    from ..export import ProblemFileError
+
+    try:
+        if out.is_dir():
+            raise ProblemFileError(f"--out {text!r} is a directory")
+        parent = out.parent if str(out.parent) else type(out)(".")
+        if not parent.is_dir():
+            raise ProblemFileError(f"--out {text!r}: directory {str(parent)!r} does not exist")
+    except OSError as exc:  # e.g. a name too long
+        raise ProblemFileError(f"--out {text!r}: {exc.strerror or exc}") from None
+    if not os.access(parent, os.W_OK | os.X_OK):  # also a read-only file system, for root
+        raise ProblemFileError(f"--out {text!r}: directory {str(parent)!r} is not writable")

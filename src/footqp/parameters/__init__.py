@@ -58,7 +58,10 @@ def _read_regular_file(path: Path, text_name: str) -> bytes:
 
     not_regular = "is not a regular file (a device, FIFO or socket)"
     try:
-        if not stat.S_ISREG(os.stat(path).st_mode):  # before open(): a FIFO blocks there
+        mode = os.stat(path).st_mode
+        if stat.S_ISDIR(mode):
+            raise ParameterError("<file>", text_name, "is a directory, not a TOML file")
+        if not stat.S_ISREG(mode):  # checked before open(): a FIFO blocks there
             raise ParameterError("<file>", text_name, not_regular)
         with open(path, "rb") as fh:
             if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
@@ -104,9 +107,11 @@ def load_parameters(name_or_path: str | os.PathLike = "salathe1986") -> FootPara
         text = resources.files(__name__).joinpath(text_name + ".toml").read_text("utf-8")
         return parameters_from_toml(text)
     path = Path(text_name)
-    if path.suffix == ".toml" or path.exists():
-        if path.is_dir():
-            raise ParameterError("<file>", text_name, "is a directory, not a TOML file")
+    try:
+        exists = path.exists()
+    except OSError:  # e.g. a name too long: reading it says why
+        exists = True
+    if path.suffix == ".toml" or exists:
         raw = _read_regular_file(path, text_name)
         if raw.startswith(_BOM):  # Windows editors write one; TOML text is UTF-8 without it
             raw = raw[len(_BOM):]
