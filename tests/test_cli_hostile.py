@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import footqp
@@ -186,3 +187,22 @@ def test_names_too_long_are_one_error_line_naming_the_input(capsys, tmp_path):
     code, _, err = run(capsys, "export", "--case", "1", "--out", str(tmp_path / "no" / "x.json"))
     assert_refused(code, err, "does not exist")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("number", [True, 1.0, "1", [1], None, 0, 29])
+def test_paper_case_numbers_are_integers(number):
+    """True and 1.0 equal 1 as dict keys: they were taken for case 1."""
+    with pytest.raises(footqp.errors.LoadCaseError, match=r"cases 1\.\.28"):
+        footqp.paper_case(number)
+    assert footqp.paper_case(np.int64(24)) == footqp.paper_case(24)
+
+
+@pytest.mark.parametrize("cases", ["12", [1.7], [True], [0], 5])
+def test_reproduce_case_lists_are_integers(cases):
+    """int(1.7) == 1 was case 1, and "12" was read as cases 1 and 2."""
+    from footqp.reproduce import reproduce_paper
+
+    with pytest.raises(footqp.errors.LoadCaseError, match="cases"):
+        reproduce_paper(PARAMS, cases=cases)
+    assert [e["case"] for e in reproduce_paper(PARAMS, cases=[np.int64(2), 24])["cases"]] \
+        == [2, 24]

@@ -83,9 +83,11 @@ def paper_case(
 
     All have ``R_0 = 0`` (heel down cases) and one ``alpha`` for every joint.
     """
-    if number not in _TABLE:
-        raise LoadCaseError("case", number, "the paper has cases 1..28")
-    h, mets, alpha, beta = _TABLE[number]
+    # True == 1 and 1.0 == 1 to a dict: a case number is an integer, nothing else
+    if (isinstance(number, (bool, np.bool_)) or not isinstance(number, (int, np.integer))
+            or int(number) not in _TABLE):
+        raise LoadCaseError("case", number, "the paper has cases 1..28 (an integer)")
+    h, mets, alpha, beta = _TABLE[int(number)]
     return LoadCase(
         heel_height_cm=h,
         beta_deg=beta,

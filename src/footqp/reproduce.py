@@ -22,13 +22,14 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from .assembly import assemble
 from .cases import CASE_NUMBERS, paper_case, paper_cases, published_matrices
+from .errors import LoadCaseError
 from .formulation import solve_bilateral
 from .loadcase import LoadCase
 from .parameters import N_RAYS, FootParameters, load_parameters, parameters_to_toml
@@ -185,10 +186,18 @@ def reproduce_paper(
         (e.g. ``metatarsal_model="printed"`` without printed diagonals).
     """
     foot = _resolve(params)
-    wanted = CASE_NUMBERS if cases is None else tuple(int(c) for c in cases)
-    for c in wanted:
-        if c not in CASE_NUMBERS:
-            raise ValueError(f"the paper has cases 1..28, not {c!r}")
+    if cases is None:
+        wanted = CASE_NUMBERS
+    else:
+        if isinstance(cases, (str, bytes)) or not isinstance(cases, Iterable):
+            # a string would be read digit by digit ("12" -> cases 1 and 2)
+            raise LoadCaseError("cases", cases, "must be a list of case numbers 1..28")
+        wanted = tuple(cases)
+        for c in wanted:  # int(1.7) == 1 and True == 1: integers only
+            if (isinstance(c, (bool, np.bool_)) or not isinstance(c, (int, np.integer))
+                    or int(c) not in CASE_NUMBERS):
+                raise LoadCaseError("cases", c, "the paper has cases 1..28 (integers)")
+        wanted = tuple(int(c) for c in wanted)
     table = {
         pc.number: pc
         for pc in paper_cases(kinematics=kinematics, metatarsal_model=metatarsal_model)
