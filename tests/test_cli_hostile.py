@@ -206,3 +206,12 @@ def test_reproduce_case_lists_are_integers(cases):
         reproduce_paper(PARAMS, cases=cases)
     assert [e["case"] for e in reproduce_paper(PARAMS, cases=[np.int64(2), 24])["cases"]] \
         == [2, 24]
+
+
+def test_error_messages_are_one_line_for_array_values():
+    with pytest.raises(footqp.errors.LoadCaseError) as info:
+        footqp.LoadCase(alpha_deg=np.ones((2, 5)))
+    assert "\n" not in str(info.value)
+    with pytest.raises(footqp.errors.ParameterError) as info:
+        PARAMS.replace(cut_position_cm=np.ones((2, 5)))
+    assert "\n" not in str(info.value)

@@ -85,5 +85,5 @@ class SolverNotAvailableError(FootqpError, ValueError):
 
 
 def _short(value: object) -> str:
-    text = repr(value)
+    text = repr(value).replace("\n", " ")  # one line: a numpy repr spans several
     return text if len(text) <= 200 else text[:197] + "..."
