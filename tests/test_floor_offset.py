@@ -166,3 +166,28 @@ def test_cli_floor_offset(capsys):
     assert main(["solve", "--case", "1", "--floor-offset-cm", "0.2,0.1,0.1,0.1,0.1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("footqp: error:") and "floor_offset_cm" in err
+
+
+def test_support_out_of_the_foot_reach():
+    """A support as high as a ray's heel-to-head distance cannot be reached by its head
+    (the heel height's bound): refused on every path, naming the head (and the row)."""
+    span = np.asarray(PARAMS.head_x_cm) - PARAMS.heel_x_cm
+    high = (0.0, 0.0, float(span[2]), 0.0, 0.0)
+    case = footqp.LoadCase(alpha_deg=1.0, floor_offset_cm=high)  # PARAMS-free: accepted
+    with pytest.raises(LoadCaseError, match="head 3: a support at least as high"):
+        footqp.solve(PARAMS, case)
+    rows = np.zeros((3, 5))
+    rows[1, 4] = 1e300
+    with pytest.raises(LoadCaseError, match="row 1: head 5"):
+        footqp.solve_many(PARAMS, beta_deg=[0, 1, 2], alpha_deg=1.0, floor_offset_cm=rows)
+    fast = footqp.PreparedFoot(footqp.assemble(PARAMS, footqp.LoadCase(alpha_deg=1.0)))
+    with pytest.raises(LoadCaseError, match="head 3"):
+        fast.linear_term(floor_offset_cm=high)
+    below = (0.0, 0.0, float(span[2]) * 0.999, 0.0, 0.0)  # just within reach: solved
+    assert footqp.solve(PARAMS, case.replace(floor_offset_cm=below)).R[2] == pytest.approx(1.0)
+
+
+def test_cli_support_out_of_reach(capsys):
+    assert main(["solve", "--alpha-deg", "1", "--floor-offset-cm", "0,0,1e300,0,0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("footqp: error:") and err.count("\n") == 1 and "head 3" in err

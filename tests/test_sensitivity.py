@@ -471,3 +471,74 @@ def test_tan_heel_rule_and_given_aponeurosis_lengths():
         fd, same = _central(params, case, name)
         assert same
         assert np.abs(fd - jac.matrix[:, k]).max() <= 1e-6 * np.abs(jac.matrix[:, k]).max()
+
+
+def test_printed_a_moves_d_with_it():
+    """d* = -a* in every parameter set: ``params:...a[i]`` is the derivative along the
+    one direction a set can take (a and d together), checked against solves of such
+    sets; ``...d[i]`` alone (an impossible direction) is refused."""
+    case = footqp.LoadCase(heel_load=0.2, alpha_deg=2.0, beta_deg=1.0)  # heel down: RT = D
+    name = "params:printed_metatarsal_compliance.a[3]"
+    jac = jacobian(PARAMS, case, [name], solver=SOLVER)
+
+    def with_a(t):
+        printed = {k: np.array(v) for k, v in PARAMS.printed_metatarsal_compliance.items()}
+        printed["a"][3] += t
+        printed["d"][3] -= t
+        return _outputs(PARAMS.replace(printed_metatarsal_compliance=printed), case)[0]
+
+    t = 1e-4 * abs(PARAMS.printed_metatarsal_compliance["a"][3])
+    fd = [(with_a(s) - with_a(-s)) / (2 * s) for s in (t, t / 2)]
+    fd = (4 * fd[1] - fd[0]) / 3
+    assert np.abs(fd).max() > 1e-3  # a real effect, which moving a alone would miss
+    np.testing.assert_allclose(jac.matrix[:, 0], fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+    with pytest.raises(JacobianError, match=r"d\* is -a\*.*compliance\.a\[i\]"):
+        jacobian(PARAMS, case, ["params:printed_metatarsal_compliance.d[3]"])
+    assert not any(".d[" in n for n in footqp.sensitivity.valid_inputs(PARAMS))
+
+
+def test_solution_of_another_foot_is_refused():
+    """``solution=`` must be of this very foot: a solution of another parameter set or
+    quadrature would give a derivative of neither foot, silently."""
+    case = footqp.LoadCase(heel_load=0.2, alpha_deg=2.0, beta_deg=6.0,
+                           metatarsal_model="section")
+    other = PARAMS.replace(head_z_cm=np.asarray(PARAMS.head_z_cm) * 1.5)
+    with pytest.raises(ValueError, match="not the solution of this foot"):
+        jacobian(PARAMS, case, "beta_deg", solution=footqp.solve(other, case))
+    coarse = footqp.solve(footqp.assemble(PARAMS, case, n_points=3))
+    with pytest.raises(ValueError, match="not the solution of this foot"):
+        jacobian(PARAMS, case, "params:bone_modulus_Pa", solution=coarse)
+    ok = jacobian(PARAMS, case, "beta_deg", solution=coarse, n_points=3)
+    ref = jacobian(PARAMS, case, "beta_deg", n_points=3, solver=SOLVER)
+    np.testing.assert_allclose(ok.matrix, ref.matrix, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="not the solution of this case"):
+        jacobian(PARAMS, case.replace(beta_deg=5.0), "beta_deg", solution=coarse, n_points=3)
+    with pytest.raises(TypeError, match="ContactSolution"):
+        jacobian(PARAMS, case, "beta_deg", solution=object())
+
+
+@pytest.mark.parametrize(
+    "wrt, match",
+    [
+        ("params:head_x_cm[2abc]", "shape"),
+        ("params:head_x_cm[2.5]", "shape"),
+        ("params:head_x_cm[+2]", "shape"),
+        (["params:head_x_cm[2]", "params:head_x_cm[02]"], "same input"),
+        (["params:cut_position_cm[1][2]", "params:cut_position_cm[1, 2]"], "same input"),
+        (None, "input names"),
+        (b"beta_deg", "input names"),
+        (["beta_deg", 3], "strings"),
+        (7, "input names"),
+    ],
+)
+def test_wrt_spellings(wrt, match):
+    with pytest.raises(JacobianError, match=match):
+        jacobian(PARAMS, footqp.LoadCase(alpha_deg=1.0), wrt)
+
+
+def test_wrt_as_array_and_index_forms():
+    case = footqp.LoadCase(alpha_deg=1.0, metatarsal_model="section")
+    a = jacobian(PARAMS, case, np.array(["beta_deg", "params:cut_position_cm[1][2]"]))
+    b = jacobian(PARAMS, case, ["beta_deg", "params:cut_position_cm[ 1 , 2 ]"],
+                 solution=a.solution)
+    np.testing.assert_array_equal(a.matrix, b.matrix)

@@ -26,6 +26,10 @@ _DEG = np.pi / 180.0
 _STEP = 1e-30
 #: Weakly active: primal value and multiplier both below these (times their scales).
 _WEAK = 1e-9
+#: The printed ``d*`` is ``-a*`` in every valid parameter set: ``params:...a[i]`` moves
+#: both (the only direction a parameter set can take), ``...d[i]`` is not an input.
+TIED_PRINTED = "printed_metatarsal_compliance.a"
+TIED_PRINTED_PARTNER = "printed_metatarsal_compliance.d"
 
 
 @dataclass(frozen=True)
@@ -129,6 +133,10 @@ def _complex_step(rows: _Rows, inp: _Input) -> _Deriv:
         eps = _STEP * max(1.0, abs(arr[idx].real))
         arr[idx] += 1j * eps
         v[fname] = arr
+        if fname == TIED_PRINTED:  # d* = -a* (work-conjugate symmetry): they move together
+            tied = v[TIED_PRINTED_PARTNER].copy()
+            tied[idx] -= 1j * eps
+            v[TIED_PRINTED_PARTNER] = tied
         F = cx.foot_level(v, p, rows.metatarsals, rows.metatarsal_model, rows.n_points)
     H, g, arm = cx.row_level(F, h, rows.beta_deg, rows.alpha_rad, rows.support_cm,
                              rows.kinematics, p.heel_angle_rule)

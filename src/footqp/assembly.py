@@ -30,6 +30,7 @@ __all__ = [
     "aponeurosis_constants",
     "assemble",
     "case_hessians",
+    "check_supports",
     "contact_hessian",
     "contact_linear",
     "flexibility_hessian",
@@ -102,6 +103,28 @@ def floor_offsets(params: FootParameters, beta_deg, support_cm=None) -> np.ndarr
     if support_cm is not None:
         delta = delta + sc.length(support_cm)
     return delta
+
+
+def check_supports(params: FootParameters, support_cm, *, first_row: int | None = None):
+    """Every support lower than its ray's heel-to-head distance ``x_0j - x_R`` (cm).
+
+    A support that high would stand the ray on end (the bound the heel height has under
+    the ``sin`` rule); the sign and lowest-is-0 rules are :func:`footqp.loadcase.
+    check_floor_offsets`.  ``support_cm`` ``(5,)`` or ``(m, 5)``; ``first_row`` names the
+    row of a batch in the error.
+    """
+    s = np.asarray(support_cm, float)
+    span = np.asarray(params.head_x_cm, float) - float(params.heel_x_cm)
+    bad = ~(s < span)  # NaN is refused earlier; keep it refused here too
+    if np.any(bad):
+        r, j = np.unravel_index(int(np.argmax(bad)), bad.shape) if s.ndim == 2 else (0, None)
+        j = int(np.argmax(bad)) if j is None else int(j)
+        row = "" if first_row is None else f"row {first_row + int(r)}: "
+        raise LoadCaseError(
+            "floor_offset_cm", float(np.reshape(s, (-1, N_RAYS))[r, j]),
+            f"{row}head {j + 1}: a support at least as high as the ray's heel-to-head "
+            f"distance (x_0{j + 1} - x_R = {span[j]:.4g} cm) is out of the foot's reach",
+        )
 
 
 def flexibility_matrix(A, B, C, D) -> np.ndarray:
@@ -538,6 +561,7 @@ def assemble(
     delta = t.head_z * math.tan(math.radians(case.beta_deg))
     support = case.floor_offset_cm
     if any(support):
+        check_supports(params, support)
         delta = delta + np.asarray(support, float) / params.foot_length_cm
     g = np.concatenate((-delta, g_t))
     for a in (theta, arm, delta, P, H, g):

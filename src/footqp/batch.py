@@ -22,6 +22,7 @@ import numpy as np
 from .assembly import (
     _memo,
     case_hessians,
+    check_supports,
     contact_linear,
     floor_offsets,
     foot_terms,
@@ -365,6 +366,7 @@ def iter_solve_many(
                         "a support under every head lifts the whole forefoot off the floor "
                         "plane (see LoadCase.floor_offset_cm); give the heights above the "
                         "lowest support (its value 0)", start)
+            check_supports(params, support, first_row=start)
         q = contact_linear(floor_offsets(params, beta, support), theta, k, v)
         ones = np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
         if mode_moment:

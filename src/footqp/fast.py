@@ -97,7 +97,7 @@ class PreparedFoot:
 
             x, res = fast.solve_arrays(q=fast.linear_term(floor_offset_cm=(0.2, 0, 0, 0, 0)))
         """
-        from .assembly import contact_linear, floor_offsets
+        from .assembly import check_supports, contact_linear, floor_offsets
 
         changes = {}
         if beta_deg is not None:
@@ -106,6 +106,7 @@ class PreparedFoot:
             changes["floor_offset_cm"] = floor_offset_cm
         case = self.foot.case.replace(**changes)
         f = self.foot
+        check_supports(f.params, case.floor_offset_cm)
         delta = floor_offsets(f.params, case.beta_deg, case.floor_offset_cm)
         return contact_linear(delta, f.theta, f.stiffness, f.windlass)
 

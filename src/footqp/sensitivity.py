@@ -48,6 +48,8 @@ import numpy as np
 
 from ._kkt_sensitivity import (
     OUTPUTS,
+    TIED_PRINTED,
+    TIED_PRINTED_PARTNER,
     _check_linearised,
     _constraint_names,
     _derivative,
@@ -77,7 +79,9 @@ class JacobianError(FootqpError, ValueError):
 
 # ------------------------------------------------------------------ input names
 def _param_fields(params: FootParameters) -> dict[str, tuple[int, ...]]:
-    return {k: np.shape(v) for k, v in real_terms(params)["values"].items()}
+    # d* = -a* is enforced by the parameter set: one input (a*, moving d* with it)
+    return {k: np.shape(v) for k, v in real_terms(params)["values"].items()
+            if k != TIED_PRINTED_PARTNER}
 
 
 def valid_inputs(params: FootParameters, case: LoadCase | None = None) -> list[str]:
@@ -101,10 +105,22 @@ def valid_inputs(params: FootParameters, case: LoadCase | None = None) -> list[s
 _PARAM_RE = re.compile(r"^params:([A-Za-z_][\w.]*)((?:\[[^\]]*\])*)$")
 
 
+#: An index suffix: ``[i]``, ``[i,j]`` or ``[i][j]`` (non-negative integers, nothing else).
+_INDEX_RE = re.compile(r"^(?:\[\s*\d+\s*(?:,\s*\d+\s*)*\])*$")
+
+
 def _parse(params: FootParameters, case: LoadCase, wrt) -> list[_Input]:
+    if isinstance(wrt, np.ndarray) and wrt.ndim == 1:
+        wrt = wrt.tolist()
     if isinstance(wrt, str):
         wrt = [w for w in wrt.split(",") if w.strip()]
-    wrt = [str(w).strip() for w in wrt]
+    elif isinstance(wrt, (bytes, bytearray)) or not isinstance(wrt, (Sequence, set, frozenset)):
+        raise JacobianError(f"wrt must be input names (a list of strings or one comma-separated "
+                            f"string), got {type(wrt).__name__}")
+    if not all(isinstance(w, str) for w in wrt):
+        bad = next(w for w in wrt if not isinstance(w, str))
+        raise JacobianError(f"wrt must hold input names (strings), got {bad!r}")
+    wrt = [w.strip() for w in wrt]
     if not wrt:
         raise JacobianError("jacobian needs at least one input name (wrt)")
     if len(set(wrt)) != len(wrt):
@@ -158,6 +174,11 @@ def _parse(params: FootParameters, case: LoadCase, wrt) -> list[_Input]:
         elif name.startswith("params:"):
             m = _PARAM_RE.match(name)
             if m is None or m.group(1) not in fields:
+                if m is not None and m.group(1) == TIED_PRINTED_PARTNER:
+                    raise JacobianError(
+                        f"{name}: the printed d* is -a* in every parameter set (work-conjugate "
+                        f"symmetry); differentiate params:{TIED_PRINTED}[i], which moves both"
+                    )
                 if m is not None and m.group(1) == "aponeurosis_length_cm":
                     raise JacobianError(
                         f"{name}: the parameter set gives no aponeurosis_length_cm (the rule "
@@ -166,13 +187,22 @@ def _parse(params: FootParameters, case: LoadCase, wrt) -> list[_Input]:
                 raise unknown(name)
             shape = fields[m.group(1)]
             raw = m.group(2)
-            idx = tuple(int(t) for t in re.findall(r"-?\d+", raw)) if raw else ()
-            if len(idx) != len(shape) or any(not 0 <= i < s for i, s in zip(idx, shape,
-                                                                              strict=True)):
-                raise unknown(name, f" (field {m.group(1)} has shape {shape})")
+            idx = tuple(int(t) for t in re.findall(r"\d+", raw)) if raw else ()
+            if (not _INDEX_RE.match(raw) or len(idx) != len(shape)
+                    or any(not 0 <= i < s for i, s in zip(idx, shape, strict=True))):
+                raise unknown(name, f" (field {m.group(1)} has shape {shape}: give "
+                              + ("no index" if not shape else
+                                 "[" + ",".join(f"0..{s - 1}" for s in shape) + "]") + ")")
             out.append(_Input(name, "param", (m.group(1), idx)))
         else:
             raise unknown(name)
+    seen = {}
+    for inp in out:  # one input spelt twice ("[2]" and "[02]", "[1][2]" and "[1,2]")
+        key = (inp.kind, inp.arg)
+        if key in seen:
+            raise JacobianError(f"{inp.name!r} and {seen[key]!r} are the same input (wrt "
+                                "lists it twice)")
+        seen[key] = inp.name
     return out
 
 
@@ -273,6 +303,7 @@ def jacobian(
         field of the parameter set (``params:total_load_N``,
         ``params:head_x_cm[4]``, ``params:outer_diameter_cm[1,2]``,
         ``params:printed_metatarsal_compliance.c[0]``,
+        ``params:printed_metatarsal_compliance.a[0]`` (moves ``d*`` with it: ``d* = -a*``),
         ``params:proximal_joints.talonavicular.x_cm[0]``).  See
         :func:`valid_inputs`.
     solution
@@ -314,9 +345,9 @@ def jacobian(
     if solution is None:
         foot = assemble(params, case, n_points=n_points)
         solution = solve(foot, **solve_kwargs)
+    else:
+        _check_solution_of(solution, params, case, n_points)
     foot: AssembledFoot = solution.foot
-    if foot.case != case:
-        raise ValueError("solution is not the solution of this case")
     qp = foot.contact_problem
     x = solution.x[None, :]
     n = qp.n
@@ -367,6 +398,28 @@ def jacobian(
         degenerate=names, solution=solution, _rows=rows, _derivs=derivs, _rhs=rhs,
         _weak=(weak_b[0], weak_i[0]),
     )
+
+
+def _check_solution_of(solution, params: FootParameters, case: LoadCase, n_points: int):
+    """A given ``solution`` must be of this very foot: the derivatives are built from
+    ``params``, ``case`` and ``n_points`` around the solution's QP, so a solution of another
+    parameter set, quadrature or compliance would mix two feet without any error."""
+    foot = getattr(solution, "foot", None)
+    if not isinstance(foot, AssembledFoot):
+        raise TypeError(f"solution must be a footqp ContactSolution, got "
+                        f"{type(solution).__name__}")
+    if foot.case != case:
+        raise ValueError("solution is not the solution of this case")
+    mine, ref = foot.contact_problem, assemble(params, case, n_points=n_points).contact_problem
+    for name in ("P", "q", "A", "b", "G", "h"):
+        a, b = np.asarray(getattr(mine, name)), np.asarray(getattr(ref, name))
+        size = max(np.abs(b).max(initial=0.0), 1e-300)
+        if a.shape != b.shape or not np.abs(a - b).max(initial=0.0) <= 1e-12 * size:
+            raise ValueError(
+                f"solution is not the solution of this foot: its QP's {name} differs from "
+                f"the assembly of params and case (n_points={n_points}); solve this foot, or "
+                "pass the parameter set, n_points and compliance it was solved with"
+            )
 
 
 # ------------------------------------------------------------------ batched
