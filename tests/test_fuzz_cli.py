@@ -386,3 +386,39 @@ def test_good_parameter_files_round_trip(workdir, factors):
     np.testing.assert_allclose(json.loads(out)["R"], ref.R, rtol=0, atol=1e-9)
     code, out, _ = cli("params", "show", str(path))
     assert code == 0 and all(len(ln) < 100 for ln in out.splitlines())
+
+
+@st.composite
+def good_cases_any_kind(draw):
+    """good_cases plus a prescribed moment and supports under the heads."""
+    argv = draw(good_cases())
+    if "--heel-load" in argv and draw(st.booleans()):
+        i = argv.index("--heel-load")
+        argv[i:i + 2] = ["--moment", repr(draw(st.floats(0.05, 0.5)))]
+    if draw(st.booleans()):
+        s = draw(st.lists(st.floats(0.0, 0.4), min_size=5, max_size=5))
+        s[draw(st.integers(0, 4))] = 0.0
+        argv += ["--floor-offset-cm", ",".join(repr(v) for v in s)]
+    return argv
+
+
+@fuzz(25)
+@given(good_cases_any_kind(), st.sampled_from(["json", "npz"]))
+def test_exported_problem_solves_to_active_sets_answer(workdir, argv, fmt):
+    """export -> load_problem -> solve_qp equals `footqp solve --solver active-set`, and the
+    header's load case is the one solved; a second export replaces the file atomically."""
+    from footqp.export import load_problem
+
+    path = workdir / f"fuzz.{fmt}"
+    code, _, err = cli("export", *argv, "--out", str(path))
+    if code != 0:  # a generated case the foot cannot balance: refused like solve refuses it
+        refused(["solve", *argv])
+        return
+    qp, head = load_problem(path, with_header=True)
+    code, out, err = cli("solve", *argv, "--solver", "active-set", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert footqp.LoadCase(**head["case"]["load_case"]) == footqp.LoadCase(**data["case"])
+    sol = footqp.solve_qp(qp, solver="active-set")
+    np.testing.assert_allclose(sol.x, np.r_[data["R"], data["T"]], rtol=0, atol=1e-12)
+    assert not list(workdir.glob(".fuzz.*.tmp"))
