@@ -103,6 +103,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=1986)
     parser.add_argument("--plot", metavar="FILE", help="write a PNG of the indices")
     args = parser.parse_args(argv)
+    if args.n < 2 or args.n & (args.n - 1):
+        parser.error(f"--n {args.n}: Saltelli sampling needs a power of 2 (>= 2)")
     params = footqp.load_parameters("salathe1986")
     out = sobol_study(params, args.n, args.seed)
     names = [s.replace("alpha:", "a:") for s in out["names"]]
@@ -150,6 +152,7 @@ def _plot(out, names, path) -> None:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=120)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is for sharing
         os.replace(tmp, path)
     finally:
         plt.close(fig)
