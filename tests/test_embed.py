@@ -352,3 +352,10 @@ def test_reset_block_equals_footqp_solve_on_random_cases(params):
             ref = footqp.solve(params, block.load_case(), solver="active-set")
             np.testing.assert_allclose(np.r_[sol.R, sol.T, sol.M, sol.R0],
                                        np.r_[ref.R, ref.T, ref.M, ref.R0], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("n_points", [0, -1, 2.5, True, "5", 10**7])
+def test_quadrature_points_are_checked(params, n_points):
+    case = footqp.LoadCase(alpha_deg=1.0, metatarsal_model="section")
+    with pytest.raises(BlockError, match="n_points"):
+        cvxpy_block(params, case, n_points=n_points)

@@ -57,6 +57,9 @@ CERTIFIED_TOLERANCE = 1e-10
 GRADIENT_OPTIONS = {"requires_grad": True, "solve_method": "SCS", "eps_abs": 1e-12,
                     "eps_rel": 1e-12, "max_iters": 200_000, "mode": "dense"}
 _DEG = math.pi / 180.0
+#: Most quadrature points of the "section" bone model a block accepts (Gauss-Legendre
+#: is exact to machine precision long before; numpy's leggauss builds an n x n matrix).
+MAX_QUADRATURE_POINTS = 1000
 
 
 class BlockError(FootqpError, ValueError):
@@ -164,7 +167,15 @@ class FootBlock:
             raise TypeError(f"params must be FootParameters, got {type(params).__name__}")
         if not isinstance(case, LoadCase):
             raise TypeError(f"case must be a LoadCase, got {type(case).__name__}")
-        kw = {} if n_points is None else {"n_points": n_points}
+        if n_points is not None and (
+                isinstance(n_points, (bool, np.bool_))
+                or not isinstance(n_points, (int, np.integer))
+                or not 1 <= n_points <= MAX_QUADRATURE_POINTS):
+            # assemble would take 2.5 for 2 and True for 1; 10**7 points need 700 TiB
+            raise BlockError(f"n_points = {n_points!r}: must be an integer in "
+                             f"1..{MAX_QUADRATURE_POINTS} (quadrature points of the section "
+                             "model)")
+        kw = {} if n_points is None else {"n_points": int(n_points)}
         self._n_points = kw
         foot = assemble(params, case, **kw)
         self.params, self.case, self.foot = params, case, foot
