@@ -191,3 +191,12 @@ def test_cli_support_out_of_reach(capsys):
     assert main(["solve", "--alpha-deg", "1", "--floor-offset-cm", "0,0,1e300,0,0"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("footqp: error:") and err.count("\n") == 1 and "head 3" in err
+
+
+def test_sweep_support_out_of_reach_names_its_column(capsys, tmp_path):
+    out = tmp_path / "o.csv"
+    code = main(["sweep", "--floor-offset3-cm", "0,20", "--floor-offset5-cm", "0",
+                 "--alpha-deg", "1", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("footqp: error:"), err
+    assert "'floor_offset3_cm' = 20" in err and "data row 2" in err and not out.exists()

@@ -184,6 +184,8 @@ def _group_error(exc: FootqpError, idx: np.ndarray, block, joint_columns) -> dic
             bad = ~np.isfinite(v) if not np.isfinite(v).all() else v < 0
             # every support > 0: the lowest one is the column to change
             column = FLOOR_OFFSET_COLUMNS[int(np.argmax(bad)) if bad.any() else int(np.argmin(v))]
+            if not bad.any() and v.min() == 0 and np.any(v == exc.value):  # out of reach
+                column = FLOOR_OFFSET_COLUMNS[int(np.argmax(v == exc.value))]
         value = block[column][pos] if column in block else exc.value
         return _record("LoadCaseError", pos, column, value, reason)
     if isinstance(exc, InfeasibleLoadError):
