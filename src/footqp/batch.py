@@ -143,8 +143,11 @@ _FEET_CACHED = 256
 
 def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache) -> BatchKKT:
     """Solve the rows of each distinct foot with that foot's shared KKT inverses."""
-    order = np.argsort(which, kind="stable")
-    cuts = np.flatnonzero(np.diff(which[order])) + 1
+    if which.min() == which.max():  # one foot: its rows in order
+        order, cuts = np.arange(len(which)), np.zeros(0, np.intp)
+    else:
+        order = np.argsort(which, kind="stable")
+        cuts = np.flatnonzero(np.diff(which[order])) + 1
     parts = []
     for rows in np.split(order, cuts):
         g = int(which[rows[0]])
@@ -390,14 +393,18 @@ def iter_solve_many(
         # Rows that share heel height and alpha share the Hessian: solve each such
         # foot with cached KKT inverses (grids repeat a foot over many betas).
         limit = max(1, m // 32)
-        few = np.unique(h).size <= limit and (
-            a.ndim == 2 or np.unique(a).size <= limit
-        )  # cheap 1-D checks first: random cases skip the row-wise unique below
-        if few:
-            keys = np.column_stack([h, a.reshape(m, -1)])
-            feet, first, which = np.unique(keys, axis=0, return_index=True,
-                                           return_inverse=True)
-            few = len(feet) <= limit
+        if h.min() == h.max() and (a == a[0]).all():  # one foot: no sorting needed
+            few, first, which = True, np.array([0]), np.zeros(m, np.intp)
+            feet = np.column_stack([h[:1], a[:1].reshape(1, -1)])
+        else:
+            few = np.unique(h).size <= limit and (
+                a.ndim == 2 or np.unique(a).size <= limit
+            )  # cheap 1-D checks first: random cases skip the row-wise unique below
+            if few:
+                keys = np.column_stack([h, a.reshape(m, -1)])
+                feet, first, which = np.unique(keys, axis=0, return_index=True,
+                                               return_inverse=True)
+                few = len(feet) <= limit
         if few:
             which = which.reshape(-1)
             # the one determinacy rule (footqp.formulation.determinate), per distinct foot
@@ -423,7 +430,8 @@ def iter_solve_many(
             heel_gap = res.z[:, 0].copy()
         else:
             R0 = r0.copy()
-            M = np.einsum("nj,nj->n", moment_arms(params, theta), R) + xR * R0
+            arms = moment_arms(params, theta) if h.any() else x0  # heel down: d_j = x_0j
+            M = np.einsum("nj,nj->n", np.broadcast_to(arms, R.shape), R) + xR * R0
             heel_gap = np.full(m, np.nan)
         jac = None
         if jac_inputs is not None:
