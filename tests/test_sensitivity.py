@@ -542,3 +542,28 @@ def test_wrt_as_array_and_index_forms():
     b = jacobian(PARAMS, case, ["beta_deg", "params:cut_position_cm[ 1 , 2 ]"],
                  solution=a.solution)
     np.testing.assert_array_equal(a.matrix, b.matrix)
+
+
+def test_loose_solution_is_resolved_before_differentiating():
+    """An answer certified to a loose tolerance (no polish) does not settle the active set:
+    a head carrying 1e-6 W was reported lifted and its derivative returned 75% wrong."""
+    pytest.importorskip("scs")
+    base = footqp.LoadCase(heel_load=0.0, alpha_deg=1.0)
+
+    def lifted(beta):
+        return footqp.solve(PARAMS, base.replace(beta_deg=beta), solver=SOLVER).lifted_heads
+
+    lo, hi = -2.0, -1.5  # head 5 lifted at lo, loaded at hi: bisect its lift-off
+    assert 5 in lifted(lo) and 5 not in lifted(hi)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if 5 in lifted(mid) else (lo, mid)
+    case = base.replace(beta_deg=hi + 1e-5)  # R5 ~ 1e-6: loaded, close to lift-off
+    exact = jacobian(PARAMS, case, ["beta_deg", "alpha_deg"], solver=SOLVER)
+    assert exact.solution.R[4] > 0 and not exact.degenerate
+    loose = footqp.solve(PARAMS, case, solver="qpsolvers:scs", polish=False, tolerance=1e-3)
+    assert loose.residuals.max > footqp.sensitivity.RESOLVED_RESIDUAL
+    jac = jacobian(PARAMS, case, ["beta_deg", "alpha_deg"], solution=loose)
+    np.testing.assert_allclose(jac.matrix, exact.matrix, rtol=0,
+                               atol=1e-9 * np.abs(exact.matrix).max())
+    assert jac.solution.residuals.max <= footqp.sensitivity.RESOLVED_RESIDUAL

@@ -71,6 +71,7 @@ class _Rows:
     units: np.ndarray | None = None
     foot: dict | None = None  # real foot_level terms, when first needed
     shared: object | None = None  # SharedKKT of the shared (P, A, G), if any
+    residual: np.ndarray | None = None  # (m,) relative KKT residuals of the batch's answers
 
 
 @dataclass

@@ -69,8 +69,15 @@ from .errors import FootqpError
 from .loadcase import LoadCase
 from .parameters import N_RAYS, FootParameters
 
-__all__ = ["OUTPUTS", "BatchJacobian", "Jacobian", "JacobianError", "jacobian", "valid_inputs"]
+__all__ = ["OUTPUTS", "RESOLVED_RESIDUAL", "BatchJacobian", "Jacobian", "JacobianError",
+           "jacobian", "valid_inputs"]
 
+
+
+#: Largest relative KKT residual of a solution differentiated as given: its active set is
+#: then settled far below the weakly-active threshold; a looser answer (``polish=False``,
+#: a first-order backend) is re-solved exactly (``active-set``) first.
+RESOLVED_RESIDUAL = 1e-11
 
 
 class JacobianError(FootqpError, ValueError):
@@ -309,7 +316,10 @@ def jacobian(
     solution
         An already certified :class:`~footqp.ContactSolution` of ``params`` and
         ``case`` to differentiate; otherwise :func:`footqp.solve` is called with
-        ``solve_kwargs``.
+        ``solve_kwargs``.  A solution whose relative KKT residual exceeds
+        :data:`RESOLVED_RESIDUAL` (a loose tolerance, no polish) does not settle the
+        active set the derivative is taken on: it is re-solved exactly
+        (``solver="active-set"``) and ``Jacobian.solution`` is that answer.
 
     Returns
     -------
@@ -347,6 +357,10 @@ def jacobian(
         solution = solve(foot, **solve_kwargs)
     else:
         _check_solution_of(solution, params, case, n_points)
+    if not solution.residuals.max <= RESOLVED_RESIDUAL:
+        # certified only to a loose tolerance: which constraints are active is not settled
+        # (a head carrying 1e-6 W may be reported lifted), and the derivative depends on it
+        solution = solve(solution.foot, solver="active-set")
     foot: AssembledFoot = solution.foot
     qp = foot.contact_problem
     x = solution.x[None, :]
@@ -483,6 +497,13 @@ def batch_jacobian(inputs: list[_Input], rows: _Rows, *, first_row: int = 0) -> 
         i = int(np.argmax(rows.heel_height_cm > 0))
         raise JacobianError(f"row {first_row + i}: heel_load: the heel is up (R0 = 0), "
                             "the case prescribes no heel share")
+    if rows.residual is not None and not np.all(rows.residual <= RESOLVED_RESIDUAL):
+        from .errors import SolverError
+
+        i = int(np.argmax(~(rows.residual <= RESOLVED_RESIDUAL)))
+        raise SolverError("jacobian", f"row {first_row + i}: KKT residual "
+                          f"{rows.residual[i]:.1e} > {RESOLVED_RESIDUAL:.0e} does not settle the "
+                          "active set the derivative is taken on")
     n = rows.x.shape[1]
     derivs = [_derivative(rows, i) for i in inputs]
     rhs = _rhs(rows, derivs)
@@ -551,5 +572,5 @@ def batch_rows(params: FootParameters, *, kinematics, metatarsals, metatarsal_mo
         theta=theta, arm=moment_arms(params, theta), xR=float(xR), x=res.x, y=res.y, z=res.z,
         w=res.w, bounds=res.bounds, ineq=res.ineq, P=P, A=np.asarray(A, float),
         G=np.asarray(G, float), h=np.asarray(h, float), R0=np.asarray(R0, float),
-        shared=shared,
+        shared=shared, residual=np.asarray(res.residual, float),
     )
