@@ -214,3 +214,83 @@ def test_support_under_a_head_is_drawn(params):
         assert isinstance(case, LoadCase) and sol.lifted_heads  # the pad lifts heads off
     finally:
         plt.close(fig)
+
+
+def test_support_pad_stands_on_the_floor_and_raises_delta(params):
+    """A support adds s_j to the floor height Delta_j (eq. 3): the pad is drawn on the floor
+    line (not sunk into it), and the front view puts head j at z_j tan(beta) + s_j."""
+    import matplotlib.pyplot as plt
+
+    s = (0.0, 0.3, 0.2, 0.1, 0.0)
+    sol = footqp.solve(params, paper_case(12).replace(floor_offset_cm=s))
+    fig = foot_figure(sol)
+    try:
+        pads = {p.get_gid(): p for ax in fig.axes for p in ax.patches
+                if (p.get_gid() or "").startswith("support:")}
+        assert sorted(pads) == ["support:2", "support:3", "support:4"]
+        for j in (2, 3, 4):
+            y = pads[f"support:{j}"].get_xy()[:, 1]  # heel down: the floor is y_j = 0
+            assert y.min() == pytest.approx(0.0, abs=1e-12)
+            assert y.max() == pytest.approx(s[j - 1], rel=1e-12)
+        delta = _by_gid(fig, "floor-delta")["floor-delta"][1]
+        z, d = (np.asarray(v, float) for v in delta.get_data())
+        np.testing.assert_allclose(z, params.head_z_cm)
+        np.testing.assert_allclose(d, np.asarray(params.head_z_cm) * math.tan(math.radians(2.0))
+                                   + np.asarray(s), rtol=1e-12)
+        bars = [p for ax in fig.axes for p in ax.patches
+                if (p.get_gid() or "").startswith("tilt-support:")]
+        assert sorted(b.get_height() for b in bars) == pytest.approx([0.1, 0.2, 0.3])
+    finally:
+        plt.close(fig)
+
+
+def _table_cells(fig):
+    tab = next(t for ax in fig.axes for t in ax.tables)
+    return {rc: c.get_text().get_text() for rc, c in tab.get_celld().items()}, tab
+
+
+def test_table_gives_gaps_and_slacks_in_mm(params):
+    import matplotlib.pyplot as plt
+
+    from footqp.loadcase import LoadCase
+
+    sol = footqp.solve(params, paper_case(1))  # every band slack
+    assert sol.slack_bands == (1, 2, 3, 4, 5)
+    fig = foot_figure(sol)
+    try:
+        cells, _ = _table_cells(fig)
+        assert [cells[(0, c)] for c in range(5)] == ["ray", "R (W)", "T (W)", "gap (mm)",
+                                                     "slack (mm)"]
+        for j in range(5):
+            assert float(cells[(j + 1, 4)]) == pytest.approx(10 * sol.slack_cm[j], abs=0.005)
+            assert float(cells[(j + 1, 1)]) == pytest.approx(sol.R[j], abs=5e-5)
+    finally:
+        plt.close(fig)
+    sol = footqp.solve(params, LoadCase(moment=0.55, alpha_deg=10.0, beta_deg=1.0))
+    assert sol.heel_unloaded
+    fig = foot_figure(sol)
+    try:
+        titles = [ax.get_title() for ax in fig.axes]
+        assert f"M = {sol.M:.4f} W L (prescribed)" in titles
+        assert _by_gid(fig, "unloaded:heel")
+    finally:
+        plt.close(fig)
+
+
+def test_side_view_labels_stay_inside_their_panels(case24):
+    """Joint labels, R_j labels and ray titles are not cut by the panel edges (the TN label
+    above the highest joint once was)."""
+    _, fig = case24
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    side = [ax for ax in fig.axes if any((ln.get_gid() or "").startswith("floor:")
+                                          for ln in ax.lines)]
+    assert len(side) == 5
+    for ax in side:
+        box = ax.get_window_extent(renderer)
+        texts = [t for t in ax.texts if t.get_text().strip()]
+        assert len(texts) >= 5
+        for t in texts:
+            ext = t.get_window_extent(renderer)
+            assert box.x0 - 1 <= ext.x0 and ext.x1 <= box.x1 + 1, t.get_text()
+            assert box.y0 - 1 <= ext.y0 and ext.y1 <= box.y1 + 1, t.get_text()

@@ -43,13 +43,15 @@ _DISC_RADIUS_HALF_W_CM = 1.25
 #: Arrow length (cm) per unit load (W) in the side views.
 _ARROW_CM_PER_W = 6.0
 #: Right end of the side views (cm).
-_XMAX_CM = 19.5
+_XMAX_CM = 21.0
 #: The band is drawn this far above the x_j axis (cm), to stay clear of the floor line.
 _BAND_LIFT_CM = 0.22
 _PULL = "#c0392b"
 _LOAD = "#2e6fba"
 _BAND = "#2a9d57"
 _BONE = "#e9d8b4"
+#: Behind the labels of the side views: a tilted floor line must not strike through them.
+_LABEL_BOX = {"boxstyle": "square,pad=0.12", "fc": "white", "ec": "none", "alpha": 0.85}
 _ABBREV = {"cuneonavicular": "CN", "talonavicular": "TN", "calcaneocuboid": "CC",
            "metatarsal_base": "TMT"}
 
@@ -66,6 +68,8 @@ class _Loads:
     gap_cm: np.ndarray | None  # None: bilateral (no gaps)
     slack: tuple[int, ...]
     lifted: tuple[int, ...]
+    slack_cm: np.ndarray | None = None  # None: bilateral (no slacks)
+    moment_given: bool = False
 
 
 def _contact_loads(sol) -> _Loads:
@@ -77,6 +81,8 @@ def _contact_loads(sol) -> _Loads:
         R=np.asarray(sol.R, float), T=np.asarray(sol.T, float), R0=r0,
         M=float(sol.M), gap_cm=np.asarray(sol.gap_cm, float),
         slack=tuple(sol.slack_bands), lifted=tuple(sol.lifted_heads),
+        slack_cm=np.asarray(sol.slack_cm, float),
+        moment_given=getattr(sol.foot.case, "moment", None) is not None,
     )
 
 
@@ -87,6 +93,7 @@ def _bilateral_loads(sol) -> _Loads:
         + ("" if b.valid else ": NOT physical"),
         R=np.asarray(b.R, float), T=np.asarray(b.T, float), R0=float(b.R0), M=float(b.M),
         gap_cm=None, slack=(), lifted=(),
+        moment_given=getattr(sol.foot.case, "moment", None) is not None,
     )
 
 
@@ -129,7 +136,7 @@ def _side_view(ax, foot, loads: _Loads, j: int, arc) -> None:
     yv = float(params.talus_load_y_cm)
     # floor: the line through the head contact at theta_j to x_j (world horizontal)
     fx, fy = math.cos(theta), math.sin(theta)
-    t = np.array([xr - x0 - 30.0, _XMAX_CM - x0 + 1.0])
+    t = np.array([xr - x0 - 30.0, (_XMAX_CM - x0 + 1.0) / fx])  # to the panel's right edge
     floor_x, floor_y = x0 + t * fx, t * fy
     ax.fill(np.r_[floor_x, floor_x[::-1]], np.r_[floor_y, floor_y[::-1] - 40.0],
             color="0.88", zorder=0, lw=0)
@@ -182,10 +189,11 @@ def _side_view(ax, foot, loads: _Loads, j: int, arc) -> None:
     word = "slack" if (j + 1) in loads.slack else ("push!" if T < 0 else "")
     ax.text(xr + 0.6 * (x0 - xr), -0.25, f"T$_{j + 1}$ = {T:.3f} W {word}".rstrip(), fontsize=6.5,
             ha="center", va="top", color=color)
-    # a support under the head (LoadCase.floor_offset_cm): a pad between floor and head
+    # a support under the head (LoadCase.floor_offset_cm): it raises the floor under
+    # head j by s_j (added to Delta_j, eq. 3), so the pad stands on the floor line
     support = float(getattr(foot.case, "floor_offset_cm", (0.0,) * N_RAYS)[j])
     if support > 0:
-        vx, vy = _to_ray(theta, 0.0, -1.0)  # world down
+        vx, vy = _to_ray(theta, 0.0, 1.0)  # world up
         tx, ty = math.cos(theta), math.sin(theta)  # along the floor
         w, h = 0.9, max(support, 0.08)  # drawn at least 0.8 mm thick to be seen
         corners = [(x0 - w * tx, -w * ty), (x0 + w * tx, w * ty),
@@ -193,7 +201,8 @@ def _side_view(ax, foot, loads: _Loads, j: int, arc) -> None:
                    (x0 - w * tx + h * vx, -w * ty + h * vy)]
         ax.add_patch(plt.Polygon(corners, closed=True, fc="#f2b35b", ec="#a0651a", lw=0.6,
                                  hatch="xx", zorder=4, gid=f"support:{j + 1}"))
-        ax.text(x0 + 1.0, -0.9, f"support {10 * support:g} mm", fontsize=6, color="#a0651a")
+        ax.text(x0 + 1.0, -0.9, f"support {10 * support:g} mm", fontsize=6, color="#a0651a",
+                bbox=_LABEL_BOX, zorder=7)
     # head reaction: world-vertical arrow at the head contact
     R = float(loads.R[j])
     lifted = (j + 1) in loads.lifted
@@ -211,13 +220,14 @@ def _side_view(ax, foot, loads: _Loads, j: int, arc) -> None:
     if lifted and loads.gap_cm is not None:
         txt += f"\nlifted {10 * loads.gap_cm[j]:.2f} mm"
     ax.text(x0 + 0.5, 0.35, txt, fontsize=6.5, va="bottom",
-            color=_PULL if R < 0 else "k")
+            color=_PULL if R < 0 else "k", bbox=_LABEL_BOX, zorder=7, gid=f"R-label:{j + 1}")
     label = f"ray {j + 1}"
     if theta:
         label += f", θ$_{j + 1}$ = {math.degrees(theta):.1f}°"
-    ax.text(0.99, 0.96, label, transform=ax.transAxes, fontsize=7, va="top", ha="right")
+    ax.text(0.99, 0.96, label, transform=ax.transAxes, fontsize=7, va="top", ha="right",
+            bbox=_LABEL_BOX, zorder=7)
     ax.set_xlim(xr - 1.2, _XMAX_CM)
-    ax.set_ylim(-3.2, 5.6)
+    ax.set_ylim(-3.2, 6.4)  # room above the highest joint for its label
     ax.set_aspect("equal")
     ax.tick_params(labelsize=6)
 
@@ -286,49 +296,67 @@ def _bottom_view(ax, foot, loads: _Loads) -> int:
 
 
 def _tilt_view(ax, foot) -> None:
-    """The floor under the heads seen from the front: height ``z_j tan(beta)`` (eq. 3)."""
+    """The floor under the heads seen from the front: ``Delta_j = z_j tan(beta) + s_j`` (eq. 3,
+    with the supports ``s_j`` of ``LoadCase.floor_offset_cm`` standing on it)."""
+    plt = _pyplot()
     zs = np.asarray(foot.params.head_z_cm, float)
     beta = float(foot.case.beta_deg)
     tb = math.tan(math.radians(beta))
+    support = np.asarray(getattr(foot.case, "floor_offset_cm", None) or (0.0,) * N_RAYS,
+                         float)
     zz = np.array([-0.5, zs.max() + 0.5])
     ax.fill_between(zz, zz * tb, -10, color="0.88", lw=0)
     ax.plot(zz, zz * tb, color="0.3", lw=1.2, gid="floor-tilt")
-    ax.plot(zs, zs * tb, "o", ms=4, color=_LOAD)
+    delta = zs * tb + support
     for j, z in enumerate(zs):
-        ax.annotate(str(j + 1), (z, z * tb), xytext=(0, 4), textcoords="offset points",
+        if support[j] > 0:
+            ax.add_patch(plt.Rectangle((z - 0.18, z * tb), 0.36, support[j], fc="#f2b35b",
+                                       ec="#a0651a", lw=0.6, zorder=3,
+                                       gid=f"tilt-support:{j + 1}"))
+    ax.plot(zs, delta, "o", ms=4, color=_LOAD, zorder=4, gid="floor-delta")
+    for j, z in enumerate(zs):
+        ax.annotate(str(j + 1), (z, delta[j]), xytext=(0, 4), textcoords="offset points",
                     ha="center", fontsize=6, color="0.3")
-    lim = max(0.3, float(abs(zz[-1] * tb)) * 1.6)
+    lim = max(0.3, float(abs(zz[-1] * tb)) * 1.6, float(np.abs(delta).max()) * 1.3)
     ax.set_ylim(-lim, lim)
     ax.set_xlim(zz[0], zz[-1])
     ax.tick_params(labelsize=6)
-    ax.set_xlabel("z (cm)", fontsize=7, labelpad=1)
-    ax.set_ylabel("floor Δ (cm)", fontsize=7, labelpad=1)
+    ax.set_xlabel("z across the foot (cm)", fontsize=7, labelpad=1)
+    ax.set_ylabel("floor Δ$_j$ (cm)", fontsize=7, labelpad=1)
     word = "supination" if beta > 0 else ("pronation" if beta < 0 else "level floor")
-    ax.set_title(f"floor tilt β = {beta:g}° ({word})", fontsize=7.5)
+    title = f"floor tilt β = {beta:g}° ({word})"
+    if support.any():
+        title += " + supports"
+    ax.set_title(title, fontsize=7.5)
 
 
 def _table_view(ax, loads: _Loads) -> None:
-    """The numbers of the picture: R, T (W), gap, slack (mm) per ray."""
+    """The numbers of the picture: R, T (W), gap and slack (mm) per ray."""
     ax.axis("off")
     rows = []
     for j in range(N_RAYS):
         gap = ("–" if loads.gap_cm is None
                else (f"{10 * loads.gap_cm[j]:.2f}" if (j + 1) in loads.lifted else "0"))
-        slack = "slack" if (j + 1) in loads.slack else ""
+        slack = ("–" if loads.slack_cm is None
+                 else (f"{10 * loads.slack_cm[j]:.2f}" if (j + 1) in loads.slack else "0"))
         rows.append([str(j + 1), f"{loads.R[j]:.4f}", f"{loads.T[j]:.4f}", gap, slack])
     rows.append(["heel", f"{loads.R0:.4f}", "", "", ""])
-    tab = ax.table(cellText=rows, colLabels=["ray", "R (W)", "T (W)", "gap (mm)", "band"],
-                   loc="center", cellLoc="center")
+    tab = ax.table(cellText=rows,
+                   colLabels=["ray", "R (W)", "T (W)", "gap (mm)", "slack (mm)"],
+                   colWidths=[0.12, 0.19, 0.19, 0.25, 0.25], loc="center", cellLoc="center")
     tab.auto_set_font_size(False)
     tab.set_fontsize(6.5)
     tab.scale(1.0, 1.05)
     for (r, c), cell in tab.get_celld().items():
         cell.set_linewidth(0.3)
+        if r == 0:
+            cell.get_text().set_fontsize(6.0)
         if r > 0 and c == 1 and r <= N_RAYS and loads.R[r - 1] < 0:
             cell.get_text().set_color(_PULL)
         if r > 0 and c == 2 and r <= N_RAYS and loads.T[r - 1] < 0:
             cell.get_text().set_color(_PULL)
-    ax.set_title(f"M = {loads.M:.4f} W L", fontsize=7.5)
+    ax.set_title(f"M = {loads.M:.4f} W L" + (" (prescribed)" if loads.moment_given else ""),
+                 fontsize=7.5)
 
 
 def _draw(fig, gs_col, foot, loads: _Loads) -> None:
