@@ -68,7 +68,12 @@ def test_fig11_contact_drawn_only_where_it_differs(results):
         cells = {(r, c): cell.get_text().get_text() for (r, c), cell in table.get_celld().items()}
         row24 = next(r for (r, c), t in cells.items() if c == 0 and t == "24")
         assert cells[(row24, 1)] == f"{by[24]['published']['M']:.3f}"
-        assert cells[(row24, 2)] == f"{by[24]['bilateral']['M']:.4f}"
+        assert cells[(row24, 2)] == f"{by[24]['bilateral']['M']:.5f}"
+        dm = by[24]['bilateral']['M'] - by[24]['published']['M']
+        assert float(cells[(row24, 3)]) == pytest.approx(dm, abs=5e-6)
+        # no difference prints as a signed zero (case 4's ΔM is 3e-5)
+        assert not any(t in ("+0.0000", "-0.0000", "+0.00000", "-0.00000")
+                       for t in cells.values())
     finally:
         plt.close(fig)
 

@@ -164,8 +164,9 @@ def _table1_rows(panel, by_case) -> list[list[str]]:
         if not isinstance(pub, Mapping):
             continue
         dT = np.abs(np.asarray(bil["T"], float) - np.asarray(pub["T"], float)).max()
-        rows.append([str(n), f"{float(pub['M']):.3f}", f"{float(bil['M']):.4f}",
-                     f"{float(bil['M']) - float(pub['M']):+.4f}", f"{dT:.4f}"])
+        # 5 decimals: a difference below 5e-5 must not print as a signed zero ("+0.0000")
+        rows.append([str(n), f"{float(pub['M']):.3f}", f"{float(bil['M']):.5f}",
+                     f"{float(bil['M']) - float(pub['M']):+.5f}", f"{dT:.5f}"])
     return rows
 
 
