@@ -228,7 +228,7 @@ def workdir(tmp_path_factory):
 
 
 @fuzz(150)
-@given(BAD_FILES, st.sampled_from(["params", "solve", "reproduce", "sweep"]))
+@given(BAD_FILES, st.sampled_from(["params", "solve", "reproduce", "sweep", "export"]))
 def test_bad_parameter_files_are_refused(workdir, text, command):
     path = workdir / "bad.toml"
     path.write_bytes(text if isinstance(text, bytes) else text.encode("utf-8"))
@@ -238,15 +238,19 @@ def test_bad_parameter_files_are_refused(workdir, text, command):
     figs = workdir / "figs"
     out = workdir / "keep.csv"
     out.write_bytes(b"keep me\n")
+    qp_out = workdir / "keep.json"
+    qp_out.write_bytes(b"keep me\n")
     argv = {
         "params": ["params", "show", str(path)],
         "solve": ["solve", "--case", "24", "--params", str(path)],
         "reproduce": ["reproduce", "--params", str(path), "--plots", str(figs)],
         "sweep": ["sweep", "--beta-deg", "0", "--alpha-deg", "10", "--params", str(path),
                   "--out", str(out), "--no-progress"],
+        "export": ["export", "--case", "24", "--params", str(path), "--out", str(qp_out)],
     }[command]
-    refused(argv, files={figs: None, out: b"keep me\n",
+    refused(argv, files={figs: None, out: b"keep me\n", qp_out: b"keep me\n",
                          workdir / "keep.csv.partial": None})
+    assert not list(workdir.glob(".keep.json.*"))
 
 
 # --------------------------------------------------------------- reproduce
