@@ -339,3 +339,32 @@ def test_header_must_be_json_ready(params, tmp_path):
         with pytest.raises(ProblemFileError, match="not JSON-ready"):
             save_problem(foot, tmp_path / "p.json", header=header)
     assert not list(tmp_path.iterdir())
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temporary(params, tmp_path, monkeypatch):
+    import footqp.export as export
+
+    path = tmp_path / "p.json"
+    path.write_bytes(b"old")
+
+    def disk_full(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(export.os, "fsync", disk_full)
+    with pytest.raises(ProblemFileError, match=r"cannot write .*p\.json.*No space left"):
+        save_problem(footqp.assemble(params, footqp.paper_case(24)), path)
+    assert path.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["p.json"]
+    monkeypatch.undo()
+
+    def ctrl_c(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(export.os, "replace", ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        save_problem(footqp.assemble(params, footqp.paper_case(24)), path)
+    assert path.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["p.json"]
+    monkeypatch.undo()
+    save_problem(footqp.assemble(params, footqp.paper_case(24)), path)
+    assert load_problem(path).n == 10
