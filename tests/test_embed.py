@@ -359,3 +359,12 @@ def test_quadrature_points_are_checked(params, n_points):
     case = footqp.LoadCase(alpha_deg=1.0, metatarsal_model="section")
     with pytest.raises(BlockError, match="n_points"):
         cvxpy_block(params, case, n_points=n_points)
+
+
+def test_block_solve_failures_are_footqp_solver_errors(params):
+    """A missing cvxpy solver raised cvxpy's own SolverError; an unfinished one is refused."""
+    block = cvxpy_block(params, CASES["case24 heel up"])
+    with pytest.raises(SolverError, match="not installed"):
+        block.solve(solver="NO_SUCH_SOLVER")
+    with pytest.raises(SolverError, match="inaccurate|user_limit"):
+        block.solve(solver="SCS", max_iters=1)

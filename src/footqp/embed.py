@@ -436,8 +436,13 @@ class FootBlock:
         ``solve_options`` go to ``cp.Problem.solve``; the solver defaults to
         Clarabel (footqp's default backend).
         """
+        cp = _import_cvxpy()
         solve_options.setdefault("solver", "CLARABEL")
-        self.problem().solve(**solve_options)
+        try:
+            self.problem().solve(**solve_options)
+        except cp.error.SolverError as exc:  # not installed, or failed inside cvxpy
+            raise SolverError(f"cvxpy block ({solve_options['solver']})", "cvxpy failed",
+                              str(exc)) from None
         return self.solution()
 
     def solution(self, *, max_change: float | None = None):
