@@ -366,5 +366,5 @@ def test_block_solve_failures_are_footqp_solver_errors(params):
     block = cvxpy_block(params, CASES["case24 heel up"])
     with pytest.raises(SolverError, match="not installed"):
         block.solve(solver="NO_SUCH_SOLVER")
-    with pytest.raises(SolverError, match="inaccurate|user_limit"):
+    with pytest.raises(SolverError, match=r"inaccurate|user_limit"):
         block.solve(solver="SCS", max_iters=1)
