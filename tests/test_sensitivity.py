@@ -567,3 +567,19 @@ def test_loose_solution_is_resolved_before_differentiating():
     np.testing.assert_allclose(jac.matrix, exact.matrix, rtol=0,
                                atol=1e-9 * np.abs(exact.matrix).max())
     assert jac.solution.residuals.max <= footqp.sensitivity.RESOLVED_RESIDUAL
+
+
+@pytest.mark.parametrize("case", [footqp.LoadCase(moment=0.3, alpha_deg=1.0),
+                                  footqp.LoadCase(heel_load=0.2, alpha_deg=1.0),
+                                  footqp.LoadCase(alpha_deg=1.0),
+                                  footqp.LoadCase(heel_height_cm=4.0, alpha_deg=1.0)])
+def test_valid_inputs_are_the_accepted_ones(case):
+    """Every name valid_inputs lists for a case is accepted, every case-level one it
+    leaves out is refused (the error message lists valid_inputs)."""
+    valid = footqp.sensitivity.valid_inputs(PARAMS, case)
+    for name in ("beta_deg", "heel_height_cm", "heel_load", "moment", "alpha_deg"):
+        if name in valid:
+            jacobian(PARAMS, case, [name], solver=SOLVER)
+        else:
+            with pytest.raises(JacobianError):
+                jacobian(PARAMS, case, [name], solver=SOLVER)

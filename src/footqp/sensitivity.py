@@ -93,7 +93,9 @@ def _param_fields(params: FootParameters) -> dict[str, tuple[int, ...]]:
 
 def valid_inputs(params: FootParameters, case: LoadCase | None = None) -> list[str]:
     """The input names :func:`jacobian` accepts for ``params`` (and ``case``)."""
-    names = ["beta_deg", "heel_height_cm"]
+    names = ["beta_deg"]
+    if case is None or not (case.prescribes_moment or (case.heel_load or 0.0) > 0):
+        names.append("heel_height_cm")  # heel up, or down with no heel share (one-sided)
     if case is None or case.prescribes_moment:
         names.append("moment")
     if case is None or (case.heel_down and not case.prescribes_moment):
