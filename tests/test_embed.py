@@ -361,6 +361,7 @@ def test_quadrature_points_are_checked(params, n_points):
         cvxpy_block(params, case, n_points=n_points)
 
 
+@pytest.mark.filterwarnings("ignore:Solution may be inaccurate:UserWarning")
 def test_block_solve_failures_are_footqp_solver_errors(params):
     """A missing cvxpy solver raised cvxpy's own SolverError; an unfinished one is refused."""
     block = cvxpy_block(params, CASES["case24 heel up"])
