@@ -366,6 +366,35 @@ def test_moment_at_the_documented_limit_is_solved_everywhere(foot_params):
     assert np.abs(fast.x - ref.x).max() <= AGREE and fast.residuals.max <= EXACT
 
 
+def test_huge_multipliers_do_not_buy_a_wrong_answer(foot_params):
+    """At the documented limit the multipliers are unbounded (y = -t, z = t max(d - x_R)
+    balance every head for any t).  A point with a wrong T and such multipliers must
+    still fail: the multipliers count in the dual scale only up to 1e3 x the gradient's."""
+    foot = footqp.assemble(foot_params, LIMIT)
+    qp = foot.contact_problem
+    sol = footqp.solve(foot, solver="active-set")
+    x = sol.x.copy()
+    x[5:] *= 1.5  # a wrong T (R is forced by the constraints)
+    a, c = qp.A[0], qp.A[0].max()
+    for t in (1e3, 1e8, 1e14):
+        y, z = np.array([-t]), np.array([t * c])
+        grad = qp.P @ x + qp.q + qp.A.T @ y + qp.G.T @ z
+        bounds = x == 0
+        w = np.where(bounds, np.maximum(grad, 0.0), 0.0)
+        ref = kkt_residuals(qp, x, y, z, w)
+        assert ref.max > 1e-6, (t, ref)
+        batched = kkt_residual_max(qp.A, qp.G, qp.b[None], qp.h[None], x[None], z[None],
+                                   w[None], grad[None], y=y[None], q=qp.q[None],
+                                   g=(qp.P @ x + qp.q)[None])
+        np.testing.assert_allclose(batched[0], ref.max, rtol=1e-9)
+        xo, wo = np.empty(qp.n), np.empty(qp.n)
+        out = _certificate(x, float(y[0]), float(z[0]), True, qp.q, float(qp.b[0]),
+                           float(qp.h[0]), bounds, qp.P, a, qp.G[0], float(np.abs(a).max()),
+                           1.0, xo, wo)
+        np.testing.assert_allclose(max(out[:3]), ref.max, rtol=1e-9)
+    assert np.abs(a @ x - qp.b[0]) <= 1e-12  # the wrong point is primal feasible
+
+
 # ------------------------------------------------------------------ determinacy
 def _joints(params, zero, other=10.0):
     J = np.full(len(params.joint_names), other)

@@ -23,7 +23,7 @@ import numpy as np
 from .assembly import AssembledFoot
 from .errors import SolverError
 from .formulation import contact_qp
-from .problem import EXACT_TOLERANCE, KKTResiduals, check_tolerance
+from .problem import EXACT_TOLERANCE, MULTIPLIER_CAP, KKTResiduals, check_tolerance
 from .solution import ContactSolution
 from .solvers.batch import SharedKKT
 
@@ -225,7 +225,8 @@ class PreparedFoot:
 
 
 @numba.njit(cache=True)
-def _certificate(x_raw, y0, z0, has_ineq, q, b0, h0, bounds, P, a, gr, amax, gmax, x, w):
+def _certificate(x_raw, y0, z0, has_ineq, q, b0, h0, bounds, P, a, gr, amax, gmax, x, w,
+                 cap=MULTIPLIER_CAP):
     """The certificate's terms for one contact QP point (see ``PreparedFoot._certify``).
 
     Fills ``x`` (``x_raw`` clipped at 0) and ``w`` (the gradient on the active
@@ -253,22 +254,23 @@ def _certificate(x_raw, y0, z0, has_ineq, q, b0, h0, bounds, P, a, gr, amax, gma
     if has_ineq:
         sp = max(sp, abs(h0), abs(gx))
     sp = max(sp, tiny)
-    sd = max(abs(y0) * amax, zc * gmax)
+    sm = max(abs(y0) * amax, zc * gmax)  # the multipliers' terms
+    sg = 0.0  # the gradient's own scale
     stat = 0.0
     for i in range(n):
         gi = q[i]
-        sd = max(sd, abs(gi))
+        sg = max(sg, abs(gi))
         for j in range(n):
             gi += P[i, j] * x[j]
-        sd = max(sd, abs(gi))
+        sg = max(sg, abs(gi))
         gf = gi + y0 * a[i]
         if has_ineq:
             gf += zc * gr[i]
         wi = max(gf, 0.0) if bounds[i] else 0.0
         w[i] = wi
-        sd = max(sd, wi)
+        sm = max(sm, wi)
         stat = max(stat, abs(gf - wi))
-    sd = max(sd, tiny)
+    sd = max(sg, min(sm, cap * sg), tiny)
     primal = abs(ax - b0)
     if has_ineq:
         primal = max(primal, gx - h0)

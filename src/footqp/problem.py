@@ -25,6 +25,7 @@ import numpy as np
 __all__ = [
     "EXACT_TOLERANCE",
     "MAX_TOLERANCE",
+    "MULTIPLIER_CAP",
     "KKTResiduals",
     "LinearComplementarityProblem",
     "QuadraticProgram",
@@ -264,6 +265,12 @@ EXACT_TOLERANCE = 1e-10
 #: The loosest tolerance any path accepts: a certificate looser than this proves
 #: too little about the answer to be called one.
 MAX_TOLERANCE = 1e-3
+#: The multipliers count in the dual scale up to this times the gradient's scale
+#: ``max(|Px + q|, |q|)``: legitimate multipliers of the foot are within a few times
+#: it, while a point with absurdly large multipliers (possible where the active
+#: constraints are dependent and the multipliers unbounded) must not shrink the
+#: relative residual of the other rows without bound.
+MULTIPLIER_CAP = 1e3
 #: Floor of the scales (a problem whose every scale is zero has only zero residuals).
 _TINY = float(np.finfo(float).tiny)
 
@@ -298,7 +305,8 @@ class KKTResiduals:
     scales are (infinity norms, ``|G_j|`` the norm of row ``j`` of ``G``)::
 
         primal_scale = max(|b|, |h|, |lb|, |x|, |Ax|, |Gx|)
-        dual_scale   = max(|Px + q|, |q|, |A'y|, |G'z|, |w|)
+        dual_scale   = max(s_g, min(max(|A'y|, |G'z|, |w|), 1e3 s_g)),
+        s_g          = max(|Px + q|, |q|)
 
     and the residuals, each divided by the scale of its units, are
 
@@ -318,7 +326,10 @@ class KKTResiduals:
     QP whose right-hand sides ``b, h, lb`` differ from the given ones by at most
     ``tol * primal_scale`` and whose gradient ``q`` differs by at most
     ``2 tol * dual_scale`` (a pair violating complementarity by ``r`` is moved onto
-    its bound or its zero multiplier by such a change).  Multiplying ``P`` and ``q``
+    its bound or its zero multiplier by such a change).  The multipliers enter the
+    dual scale only up to ``1e3`` times the gradient's (:data:`MULTIPLIER_CAP`), so
+    a point cannot loosen its own test by carrying huge multipliers (where the
+    active constraints are dependent they are unbounded).  Multiplying ``P`` and ``q``
     by any ``s > 0`` multiplies the multipliers and ``dual_scale`` by ``s`` and
     leaves every residual unchanged, so the verdict does not depend on the
     units of the energy (or on how small the Hessian is).
@@ -383,7 +394,9 @@ def kkt_residual_arrays(A, G, b, h, lb, q, x, y, z, w, g):
     zn = z * np.abs(G).max(axis=-1, initial=0.0)  # |G_j| z_j, in the gradient's units
     cat = np.concatenate
     sp = np.maximum(np.abs(cat([b, h, lb, x, Ax, Gx], axis=1)).max(axis=1), _TINY)
-    sd = np.maximum(np.abs(cat([g, q, cA, cG, w], axis=1)).max(axis=1), _TINY)
+    sg = np.abs(cat([g, q], axis=1)).max(axis=1)  # the gradient's own scale (data)
+    sm = np.abs(cat([cA, cG, w], axis=1)).max(axis=1)  # the multipliers' terms
+    sd = np.maximum(np.maximum(sg, np.minimum(sm, MULTIPLIER_CAP * sg)), _TINY)
     slack = h - Gx
     gap = x - lb
     spc, sdc = sp[:, None], sd[:, None]

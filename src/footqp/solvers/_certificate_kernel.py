@@ -20,10 +20,11 @@ _TINY = 2.2250738585072014e-308
 
 
 @numba.njit(cache=True)
-def certificate_rows(A, G, b, h, q, x, y, z, w, grad, clipped, out):  # pragma: no cover
-    """``out[k]``: ``KKTResiduals.max`` of row ``k`` (``grad = P x + q + A'y + G'z``),
+def certificate_rows(A, G, b, h, q, x, y, z, w, g, clipped, out,
+                     cap=1e3):  # pragma: no cover
+    """``out[k]``: ``KKTResiduals.max`` of row ``k`` (``g = P x + q``),
     and at least ``clipped[k] / primal_scale`` (how far below 0 the point was before it
-    was clipped)."""
+    was clipped).  ``cap``: :data:`footqp.problem.MULTIPLIER_CAP`."""
     N, n = x.shape
     me = A.shape[0]
     mi = G.shape[0]
@@ -53,7 +54,8 @@ def certificate_rows(A, G, b, h, q, x, y, z, w, grad, clipped, out):  # pragma: 
             gx[j] = acc
             sp = max(sp, abs(h[k, j]), abs(acc))
             primal = max(primal, acc - h[k, j])
-        sd = _TINY
+        sg = 0.0  # the gradient's own scale
+        sm = 0.0  # the multipliers' terms
         dual = 0.0
         for i in range(n):
             ca = 0.0
@@ -62,9 +64,11 @@ def certificate_rows(A, G, b, h, q, x, y, z, w, grad, clipped, out):  # pragma: 
             cg = 0.0
             for j in range(mi):
                 cg += G[j, i] * z[k, j]
-            g = grad[k, i] - ca - cg
-            sd = max(sd, abs(g), abs(q[k, i]), abs(ca), abs(cg), abs(w[k, i]))
-            dual = max(dual, abs(grad[k, i] - w[k, i]), -w[k, i])
+            gi = g[k, i]
+            sg = max(sg, abs(gi), abs(q[k, i]))
+            sm = max(sm, abs(ca), abs(cg), abs(w[k, i]))
+            dual = max(dual, abs(gi + ca + cg - w[k, i]), -w[k, i])
+        sd = max(sg, min(sm, cap * sg), _TINY)
         for j in range(mi):
             dual = max(dual, -z[k, j] * gn[j])
         comp = 0.0

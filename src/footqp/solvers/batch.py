@@ -232,9 +232,14 @@ def solve_batch(
     clipped = np.maximum(-x.min(axis=1, initial=0.0), 0.0)
     x = np.maximum(x, 0.0)
     z = np.maximum(z, 0.0)  # likewise the inequality multipliers (the change shows in grad)
-    grad = _grad(P, A, G, x, y, z, q)
+    g = _matvec(P, x) + q  # the objective's gradient at the returned x
+    grad = g.copy()  # + A'y + G'z
+    if me:
+        grad += y @ A if A.ndim == 2 else np.einsum("kij,ki->kj", A, y)
+    if mi:
+        grad += z @ G if G.ndim == 2 else np.einsum("kij,ki->kj", G, z)
     w = np.where(bounds, np.maximum(grad, 0.0), 0.0)
-    residual = kkt_residual_max(A, G, b, h, x, z, w, grad, y=y, q=q, clipped=clipped)
+    residual = kkt_residual_max(A, G, b, h, x, z, w, grad, y=y, q=q, clipped=clipped, g=g)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback)
 
 
@@ -255,20 +260,26 @@ def _grad(P, A, G, x, y, z, q):
     return out
 
 
-def kkt_residual_max(A, G, b, h, x, z, w, grad, *, y, q, clipped=None):
+def kkt_residual_max(A, G, b, h, x, z, w, grad, *, y, q, clipped=None, g=None):
     """The certificate per QP (``lb = 0``), batched: ``KKTResiduals.max`` of each row.
 
     :func:`footqp.problem.kkt_residual_arrays` (the one definition, relative to
     the scales of :class:`footqp.problem.KKTResiduals`) for stacked points
     ``(N, n)`` with ``grad = P x + q + A'y + G'z``.  ``A`` and ``G`` are shared
     ``(m, n)`` or stacked ``(N, m, n)``.  ``clipped`` ``(N,)``: how far below 0 the
-    point was before it was clipped (counted relative to the primal scale).
+    point was before it was clipped (counted relative to the primal scale).  ``g``
+    ``(N, n)``: ``P x + q`` if the caller has it (else derived from ``grad``, which
+    loses digits when the multipliers' terms are much larger than the gradient).
     """
-    from ..problem import kkt_residual_arrays
+    from ..problem import MULTIPLIER_CAP, kkt_residual_arrays
 
     N = x.shape[0]
     y = np.asarray(y, float).reshape(N, -1)
     z = np.asarray(z, float).reshape(N, -1)
+    if g is None:
+        g = grad - (y @ A if A.ndim == 2 else np.einsum("kij,ki->kj", A, y))
+        if G.shape[-2]:
+            g = g - (z @ G if G.ndim == 2 else np.einsum("kij,ki->kj", G, z))
     if G.ndim == 3 and G.shape[-2] == 0:  # no inequality rows: nothing per row
         G = np.zeros((0, x.shape[1]))
     if A.ndim == 3 and A.shape[-2] == 0:
@@ -284,12 +295,10 @@ def kkt_residual_max(A, G, b, h, x, z, w, grad, *, y, q, clipped=None):
         certificate_rows(np.ascontiguousarray(A, dtype=float),
                          np.ascontiguousarray(G, dtype=float).reshape(-1, x.shape[1]),
                          rows(b), rows(h), rows(q), np.ascontiguousarray(x), y, z,
-                         np.ascontiguousarray(w), np.ascontiguousarray(grad),
-                         np.zeros(N) if clipped is None else np.asarray(clipped, float), out)
+                         np.ascontiguousarray(w), np.ascontiguousarray(g, dtype=float),
+                         np.zeros(N) if clipped is None else np.asarray(clipped, float), out,
+                         MULTIPLIER_CAP)
         return out
-    g = grad - (y @ A if A.ndim == 2 else np.einsum("kij,ki->kj", A, y))
-    if G.shape[-2]:
-        g = g - (z @ G if G.ndim == 2 else np.einsum("kij,ki->kj", G, z))
     primal, dual, comp, sp, _ = kkt_residual_arrays(A, G, b, h, 0.0, q, x, y, z, w, g)
     out = np.maximum(np.maximum(primal, dual), comp)
     if clipped is not None:
