@@ -215,3 +215,14 @@ def test_error_messages_are_one_line_for_array_values():
     with pytest.raises(footqp.errors.ParameterError) as info:
         PARAMS.replace(cut_position_cm=np.ones((2, 5)))
     assert "\n" not in str(info.value)
+
+
+def test_closed_stdout_is_one_error_line():
+    """`footqp solve --json >&-`: sys.stdout is None; print() would drop the answer silently
+    (exit 0) and json_stdout raised AttributeError."""
+    proc = subprocess.run(
+        ["bash", "-c", f"{sys.executable} -m footqp solve --case 24 --json >&-"],
+        capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip() == ("footqp: error: standard output is closed (redirect it, "
+                                   "e.g. > /dev/null)")

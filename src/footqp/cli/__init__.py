@@ -100,6 +100,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version or a usage error
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else EXIT_ERROR)
+    if sys.stdout is None:  # started with fd 1 closed (`footqp ... >&-`): prints would vanish
+        print("footqp: error: standard output is closed (redirect it, e.g. > /dev/null)",
+              file=sys.stderr)
+        return EXIT_ERROR
     try:
         return int(args.func(args))
     except FootqpError as exc:
