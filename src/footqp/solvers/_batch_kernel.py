@@ -129,16 +129,21 @@ def active_set_rows(P, A, G, q, b, h, tol, rows, bounds, ineq, use_maps, maps, s
                     iterations[k] -= 1
                     break
                 M = maps[m]
+                # rows of M scaled by the right-hand side (zero on the active set's
+                # masked entries), accumulated along M's contiguous rows
                 for j in range(s):
-                    acc = 0.0
-                    for i in range(s):
-                        acc += rhs[i] * M[i, j]
-                    sol[j] = acc
+                    sol[j] = 0.0
                 for j in range(n):
-                    acc = 0.0
-                    for i in range(s):
-                        acc += rhs[i] * M[i, s + j]
-                    grad[j] = acc + q[k, j]
+                    grad[j] = 0.0
+                for i in range(s):
+                    r = rhs[i]
+                    if r != 0.0:
+                        for j in range(s):
+                            sol[j] += r * M[i, j]
+                        for j in range(n):
+                            grad[j] += r * M[i, s + j]
+                for j in range(n):
+                    grad[j] += q[k, j]
             else:
                 # the masked KKT matrix [[P, A', G'], [A, 0, 0], [G, 0, 0]]
                 for i in range(s):
