@@ -226,3 +226,13 @@ def test_closed_stdout_is_one_error_line():
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip() == ("footqp: error: standard output is closed (redirect it, "
                                    "e.g. > /dev/null)")
+
+
+def test_export_to_dev_stdout_through_a_pipe():
+    """/dev/stdout resolves to a pseudo-path ('pipe:[...]'): written into, not renamed over."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "footqp", "export", "--case", "24", "--out", "/dev/stdout",
+         "--format", "json"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["n"] == 10  # the file alone: the note went to stderr
+    assert "wrote /dev/stdout" in proc.stderr

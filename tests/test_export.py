@@ -154,7 +154,7 @@ def test_cli_export_writes_the_contact_problem(params, tmp_path, capsys):
     assert main(["export", "--moment", "0.5", "--alpha-deg", "1", "--format", "npz",
                  "--name", "mine", "--out", str(out)]) == 0
     assert load_problem(out).name == "mine"
-    assert "wrote" in capsys.readouterr().out
+    assert "wrote" in capsys.readouterr().err
     assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left behind
 
 

@@ -176,20 +176,25 @@ def _atomic_write(path: Path, data: bytes) -> None:
       existing one keeps its own; the data is flushed to disk before the rename.
     """
     path = Path(path)
-    if path.is_symlink():
-        path = Path(os.path.realpath(path))
     try:
-        st = os.stat(path)
+        st = os.stat(path)  # through a symlink
     except FileNotFoundError:
         st = None
     except OSError as exc:
         raise ProblemFileError(f"cannot write {str(path)!r} ({exc.strerror or exc})") from None
     if st is not None and stat.S_ISDIR(st.st_mode):
         raise ProblemFileError(f"cannot write {str(path)!r}: it is a directory")
-    if st is not None and not stat.S_ISREG(st.st_mode):  # a device or FIFO: write into it
-        with open(path, "wb") as fh:
-            fh.write(data)
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        # a device, FIFO or pipe (/dev/null, /dev/stdout): write into it, never rename over
+        try:
+            with open(path, "wb") as fh:
+                fh.write(data)
+        except OSError as exc:
+            raise ProblemFileError(f"cannot write {str(path)!r} "
+                                   f"({exc.strerror or exc})") from None
         return
+    if path.is_symlink():  # replace the link's target, keep the link
+        path = Path(os.path.realpath(path))
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise ProblemFileError(f"cannot write {str(path)!r}: directory {str(parent)!r} "

@@ -80,7 +80,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print(f"wrote the problem to stdout {summary}", file=sys.stderr)
         return EXIT_OK
     save_problem(foot, out, format=fmt, name=name)
-    print(f"wrote {out} {summary}")
+    # on stderr, as reproduce --plots: --out /dev/stdout keeps stdout the file alone
+    print(f"wrote {out} {summary}", file=sys.stderr)
     return EXIT_OK
 
 
