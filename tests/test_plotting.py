@@ -167,13 +167,81 @@ def test_sweep_more_inputs_fall_back_to_curves(tmp_path, params):
         assert ax.get_xlabel() == "floor tilt β (deg; + supination)"
     finally:
         plt.close(fig)
-    # two inputs, but only two values of alpha: curves per value, not a 2-row heat map
+    # two inputs, but only two values of alpha: one panel per head with a curve per value,
+    # not a 2-row heat map
     run_sweep(params, grid_table(beta_deg="-2:2:0.5", alpha_deg="1,10"), out=tmp_path / "a.csv")
     fig = sweep_figure(tmp_path / "a.csv", "beta_deg")
     try:
-        (ax,) = fig.axes
-        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        panels = [ax for ax in fig.axes if ax.get_title().startswith("head ")]
+        assert [ax.get_title() for ax in panels] == [f"head {j}: R$_{j}$" for j in range(1, 6)]
+        key = next(ax for ax in fig.axes if ax.get_legend() is not None)
+        labels = [t.get_text() for t in key.get_legend().get_texts()]
         assert "α = 1 deg per W L" in labels and "α = 10 deg per W L" in labels
+    finally:
+        plt.close(fig)
+
+
+def test_sweep_few_values_one_panel_per_head_holding_the_table(tmp_path, params):
+    """7 x 3 grid (too few heel heights for a heat map): head j's panel holds one curve per
+    heel height, each exactly the table's R_j against beta, and every lifted point marked."""
+    from footqp.plotting.sweep import _read_table
+    from footqp.sweep import grid_table, run_sweep
+
+    run_sweep(params, grid_table(beta_deg="-5:5:1", heel_height_cm="0,5,10", alpha_deg=10,
+                                 metatarsals="rigid"), out=tmp_path / "s.csv")
+    t = _read_table(tmp_path / "s.csv")
+    fig = sweep_figure(tmp_path / "s.csv", "beta_deg")
+    try:
+        panels = {ax.get_title(): ax for ax in fig.axes if ax.get_title().startswith("head ")}
+        assert len(panels) == 5
+        for j in range(1, 6):
+            ax = panels[f"head {j}: R$_{j}$"]
+            if j >= 3:  # the bottom of each column (head 3 sits above the key)
+                assert ax.get_xlabel() == "floor tilt β (deg; + supination)"
+            for h in (0, 5, 10):
+                (line,) = [ln for ln in ax.lines if ln.get_gid() == f"curve:R{j}:{h:g}"]
+                rows = np.flatnonzero(t["heel_height_cm"] == h)
+                rows = rows[np.argsort(t["beta_deg"][rows])]
+                np.testing.assert_array_equal(line.get_xdata(), t["beta_deg"][rows])
+                np.testing.assert_array_equal(line.get_ydata(), t[f"R{j}"][rows])
+            marks = [ln for ln in ax.lines if ln.get_gid() == f"lifted:{j}"]
+            n_marked = sum(len(m.get_xdata()) for m in marks)
+            assert n_marked == int((t[f"R{j}"] == 0).sum())
+        assert (t["R5"] == 0).any()  # heel up, beta -5: head 5 lifts (case 24's side)
+    finally:
+        plt.close(fig)
+
+
+def test_sweep_2d_titles_count_lifted_points_and_label_iso_loads(tmp_path, params):
+    from footqp.plotting.sweep import _read_table
+    from footqp.sweep import grid_table, run_sweep
+
+    run_sweep(params, grid_table(beta_deg="-5:5:0.5", heel_height_cm="0:12:1", alpha_deg=10),
+              out=tmp_path / "g.csv")
+    t = _read_table(tmp_path / "g.csv")
+    fig = sweep_figure(tmp_path / "g.csv", "heel_height_cm")
+    try:
+        title = fig._suptitle.get_text()
+        assert title.startswith("Load share on each head: ")  # R0 = 0 everywhere: no heel
+        assert not t["R0"].any()
+        for j in range(1, 6):
+            ax = next(a for a in fig.axes if a.get_title().startswith(f"head {j}:"))
+            n = int((t[f"R{j}"] == 0).sum())
+            label = ax.get_title()
+            if n == 0:
+                assert "lifted" not in label
+            elif 100 * n / t[f"R{j}"].size < 1:
+                assert f"lifted at {n} of {t[f'R{j}'].size} points" in label
+            else:
+                assert f"lifted on {100 * n / t[f'R{j}'].size:.0f} % of the grid" in label
+            # labelled iso-load lines, each strictly inside the panel's range of R_j
+            iso = [c for c in ax.collections if c.get_gid() == f"iso:R{j}"]
+            assert iso and len(iso[0].levels) >= 3
+            assert t[f"R{j}"].min() < min(iso[0].levels) <= max(iso[0].levels) < t[f"R{j}"].max()
+            assert [x.get_text() for x in ax.texts]  # the contour labels
+        key = next(x for a in fig.axes for x in a.texts if x.get_gid() == "key")
+        assert ("slack" in key.get_text()) and ("no band goes slack" in key.get_text()) == (
+            not (np.stack([t[f"T{j}"] for j in range(1, 6)]) == 0).any())
     finally:
         plt.close(fig)
 

@@ -149,7 +149,8 @@ def _as_columns(table) -> dict[str, np.ndarray]:
 def _wrap(text: str, width: int = 95) -> str:
     import textwrap
 
-    return "\n".join(textwrap.wrap(text, width))
+    # each line on its own: textwrap would join a line break into a space
+    return "\n".join(w for line in text.split("\n") for w in textwrap.wrap(line, width))
 
 
 def _fmt(v) -> str:
@@ -309,6 +310,17 @@ def _grid(cols, x_column, y_column, rows):
     return xs, ys, index
 
 
+def _iso_levels(lo: float, hi: float) -> np.ndarray:
+    """Round load levels strictly inside (lo, hi): the coarsest of 0.1, 0.05, 0.02, 0.01 W
+    giving at least three (so a head whose load varies little still gets labelled lines)."""
+    for step in (0.1, 0.05, 0.02, 0.01):
+        levels = np.arange(np.floor(lo / step) + 1, np.ceil(hi / step)) * step
+        levels = levels[(levels > lo) & (levels < hi)]
+        if levels.size >= 3:
+            return levels
+    return levels
+
+
 def _plot_2d(plt, cols, x_column, y_column, grid, title):
     xs, ys, index = grid
     r0 = _column(cols, "R0", len(cols[x_column]))
@@ -319,10 +331,17 @@ def _plot_2d(plt, cols, x_column, y_column, grid, title):
     vmax = max(float(np.nanmax(v)) for v in fields.values())
     fig, axes = plt.subplots(2, 3, figsize=(12.5, 7.6), sharex=True, sharey=True)
     mesh = None
+    n_slack = 0
     for ax, k in zip(axes.ravel(), panels, strict=False):
         z = fields[k]
         mesh = ax.pcolormesh(xs, ys, z, shading="nearest", cmap="viridis", vmin=0.0,
                              vmax=vmax, gid=f"heatmap:{k}")
+        levels = _iso_levels(float(np.nanmin(z)), float(np.nanmax(z)))
+        if levels.size:
+            cs = ax.contour(xs, ys, z, levels=levels, colors="0.92", linewidths=0.5,
+                            alpha=0.8)
+            cs.set_gid(f"iso:{k}")
+            ax.clabel(cs, fmt=lambda v: f"{v:.2g}", fontsize=6.5, inline=True)
         if k != "R0":
             j = int(k[1:])
             lifted = (z == 0).astype(float)
@@ -340,27 +359,81 @@ def _plot_2d(plt, cols, x_column, y_column, grid, title):
                     cs = ax.contour(xs, ys, field, levels=[0.0], colors="k",
                                     linewidths=1.2, linestyles="--")
                     cs.set_gid(f"slack:{j}")
+                    n_slack += 1
             label = f"head {j}: R$_{j}$"
             if lifted.all():
                 label += " (lifted everywhere)"
             elif lifted.any():
-                label += f" (lifted on {100 * lifted.mean():.0f} % of the grid)"
+                share = 100 * lifted.mean()
+                label += (f" (lifted on {share:.0f} % of the grid)" if share >= 1 else
+                          f" (lifted at {int(lifted.sum())} of {lifted.size} points)")
         else:
             label = "heel: R$_0$"
         ax.set_title(label, fontsize=9)
+    key = ("white line: lift-off boundary\n(R$_j$ = 0 beyond it)\n\n"
+           + ("black dashed: band j slack\n(T$_j$ = 0 beyond it)" if n_slack else
+              "no band goes slack on this grid")
+           + "\n\nthin lines: equal load, labelled in W")
     for ax in axes.ravel()[len(panels):]:
         ax.axis("off")
-        ax.text(0.05, 0.6, "white line: lift-off boundary\n(R$_j$ = 0 beyond it)\n\n"
-                "black dashed: band j slack\n(T$_j$ = 0 beyond it)", transform=ax.transAxes,
-                fontsize=9, va="center")
+        ax.text(0.05, 0.6, key, transform=ax.transAxes, fontsize=9, va="center", gid="key")
     for ax in axes[-1]:
         ax.set_xlabel(axis_label(x_column))
+    if len(panels) <= 5:  # the key sits below the third panel: it keeps its x axis
+        axes[0, 2].set_xlabel(axis_label(x_column))
+        axes[0, 2].tick_params(labelbottom=True)
     for ax in axes[:, 0]:
         ax.set_ylabel(axis_label(y_column))
     fig.suptitle(_wrap(title, 120), fontsize=10)
     fig.subplots_adjust(left=0.07, right=0.9, top=0.87, bottom=0.08, hspace=0.25, wspace=0.08)
     cax = fig.add_axes([0.92, 0.15, 0.015, 0.7])
     fig.colorbar(mesh, cax=cax, label="load fraction (of W)")
+    return fig
+
+
+def _plot_per_head(plt, cols, x_column, other, title, max_points):
+    """Two inputs vary, too few values for heat maps: one panel per head, one curve per value
+    of the other input (coloured in order, labelled with its unit), lifted points marked."""
+    x = np.asarray(cols[x_column], dtype=float)
+    v = np.asarray(cols[other], dtype=float)
+    values = np.unique(v[~np.isnan(v)])
+    cmap = plt.get_cmap("viridis")
+    colours = [cmap(0.9 * i / max(len(values) - 1, 1)) for i in range(len(values))]
+    fig, axes = plt.subplots(2, 3, figsize=(12.0, 7.0), sharex=True, sharey=True)
+    for j, ax in enumerate(axes.ravel()[:N_RAYS]):
+        r = _column(cols, f"R{j + 1}", x.size)
+        for c, val in zip(colours, values, strict=True):
+            rows = np.flatnonzero(v == val)
+            rows = rows[np.argsort(x[rows], kind="stable")]
+            if rows.size > max_points:
+                rows = rows[np.linspace(0, rows.size - 1, max_points).astype(int)]
+            ax.plot(x[rows], r[rows], color=c, lw=1.5, marker="o" if rows.size <= 25 else None,
+                    ms=3, label=f"{_SHORT.get(other, other)} = {_fmt(val)}"
+                    f"{_UNIT.get(other, '')}", gid=f"curve:R{j + 1}:{_fmt(val)}")
+            off = rows[r[rows] == 0]
+            if off.size:
+                ax.plot(x[off], r[off], "x", color="k", ms=5, gid=f"lifted:{j + 1}")
+        ax.axhline(0.0, color="0.6", linewidth=0.8)
+        ax.set_title(f"head {j + 1}: R$_{j + 1}$", fontsize=9)
+        ax.grid(True, alpha=0.3)
+    for ax in (*axes[-1][:2], axes[0, 2]):  # the panel above the key has no panel below
+        ax.set_xlabel(axis_label(x_column))
+        ax.tick_params(labelbottom=True)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("load fraction R$_j$ (of W)")
+    key = axes.ravel()[N_RAYS]
+    key.axis("off")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    from matplotlib.lines import Line2D
+
+    if any((ln.get_gid() or "").startswith("lifted:") for a in axes.ravel() for ln in a.lines):
+        handles.append(Line2D([], [], color="k", marker="x", ls="none"))
+        labels.append("head lifted off (R$_j$ = 0)")
+    key.legend(handles, labels, loc="center left", frameon=False, fontsize=8,
+               title=axis_label(other), title_fontsize=8)
+    fig.suptitle(_wrap(title, 120), fontsize=10)
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.88, bottom=0.08, hspace=0.22,
+                        wspace=0.08)
     return fig
 
 
@@ -416,6 +489,10 @@ def sweep_figure(
     cols = _as_columns(table)
     if x_column is None:
         x_column = _swept_column(cols, list(cols))
+        if y_column is None:  # two or more inputs vary: the one with most values along x
+            n_values = {k: np.unique(np.asarray(cols[k], dtype=float)).size
+                        for k in _swept_columns(cols)}
+            x_column = max(n_values, key=lambda k: n_values[k], default=x_column)
     for k in (x_column, *(f"R{j + 1}" for j in range(N_RAYS))):
         if k not in cols:
             raise _error(f"plot_sweep: the table has no column {k!r}")
@@ -441,9 +518,16 @@ def sweep_figure(
                         "Load share on the heads: " + title + suffix, max_points)
     grid = (_grid(cols, x_column, others[0], rows)
             if len(others) == 1 and others[0] in varying else None)
+    if grid is None and len(others) == 1 and others[0] in varying:
+        n_values = np.unique(np.asarray(cols[others[0]], dtype=float)[rows]).size
+        if n_values <= 12:
+            return _plot_per_head(plt, cols, x_column, others[0],
+                                  "Load share on each head: " + title + suffix, max_points)
     if grid is not None:
+        heel = bool(np.nanmax(np.abs(_column(cols, "R0", n)[rows]), initial=0.0) > 0)
         return _plot_2d(plt, cols, x_column, others[0], grid,
-                        "Load share on each head and the heel: " + title + suffix)
+                        ("Load share on each head and the heel: " if heel
+                         else "Load share on each head: ") + title + suffix)
     return _plot_combinations(plt, cols, x_column, others,
                               "Load share on the heads: " + title + suffix, max_points)
 
