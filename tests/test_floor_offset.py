@@ -200,3 +200,19 @@ def test_sweep_support_out_of_reach_names_its_column(capsys, tmp_path):
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("footqp: error:"), err
     assert "'floor_offset3_cm' = 20" in err and "data row 2" in err and not out.exists()
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"floor_offset_cm": ["0.1", "0", "0", "0", "0"]}, "floor_offset_cm"),
+    ({"floor_offset_cm": [True, False, False, False, False]}, "floor_offset_cm"),
+    ({"floor_offset_cm": np.array([[0.1, 0, 0, 0, 0], [0, 0, True, 0, 0]], dtype=object)},
+     "floor_offset_cm"),
+    ({"beta_deg": ["5"]}, "beta_deg"),
+    ({"beta_deg": [True, False]}, "beta_deg"),
+    ({"joint_alpha_deg": [True] * 10, "alpha_deg": None}, "joint_alpha_deg"),
+])
+def test_batch_refuses_booleans_and_strings(kwargs, field):
+    """As LoadCase does: solve_many took '0.1' and True as numbers (True = 1 cm pad)."""
+    kw = {"alpha_deg": 1.0, **kwargs}
+    with pytest.raises(LoadCaseError, match=f"'{field}'.*not booleans or strings"):
+        footqp.solve_many(PARAMS, **kw)

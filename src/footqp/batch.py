@@ -182,8 +182,18 @@ def _check_determinate(hessians, a, which, offset: int) -> None:
         raise IndeterminateError(f"row {offset + i}: {INDETERMINATE_MESSAGE}")
 
 
+def _numbers(name: str, value) -> np.ndarray:
+    """``value`` as a float array; booleans and strings are not numbers (as in LoadCase)."""
+    raw = np.asarray(value)
+    if raw.dtype.kind in "bUSV" or (raw.dtype.kind == "O" and any(
+            isinstance(v, (bool, np.bool_, str, bytes)) for v in raw.ravel())):
+        shown = value if raw.size <= 5 else f"{raw.size} values"
+        raise LoadCaseError(name, shown, "must be numbers, not booleans or strings")
+    return np.asarray(raw, dtype=float)
+
+
 def _column(name: str, value) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    arr = _numbers(name, value)
     if arr.ndim > 1:
         raise LoadCaseError(name, value, "must be a number or a 1-D array")
     return arr
@@ -211,11 +221,11 @@ def _prepare_inputs(heel_height_cm, beta_deg, alpha_deg, heel_load, moment, join
         cols["moment"] = _column("moment", moment)
     sizes = {k: v.size for k, v in cols.items() if v.ndim == 1}
     if joint_alpha_deg is not None:
-        ja = np.asarray(joint_alpha_deg, dtype=float)
+        ja = _numbers("joint_alpha_deg", joint_alpha_deg)
         if ja.ndim == 2:
             sizes["joint_alpha_deg"] = ja.shape[0]
     if floor_offset_cm is not None:
-        fo = np.asarray(floor_offset_cm, dtype=float)
+        fo = _numbers("floor_offset_cm", floor_offset_cm)
         if fo.ndim not in (1, 2) or fo.shape[-1] != N_RAYS:
             raise LoadCaseError("floor_offset_cm", fo.shape,
                                 "must be (5,) or (N, 5): one support height per head (cm)")
@@ -276,10 +286,10 @@ def iter_solve_many(
     )
     offsets = None
     if floor_offset_cm is not None:
-        offsets = np.broadcast_to(np.asarray(floor_offset_cm, dtype=float), (n, N_RAYS))
+        offsets = np.broadcast_to(_numbers("floor_offset_cm", floor_offset_cm), (n, N_RAYS))
     names = params.joint_names
     if joint_alpha_deg is not None:
-        ja = np.asarray(joint_alpha_deg, dtype=float)
+        ja = _numbers("joint_alpha_deg", joint_alpha_deg)
         if ja.shape[-1] != len(names):
             raise LoadCaseError(
                 "joint_alpha_deg", ja.shape, f"needs {len(names)} columns (joints {list(names)})"
