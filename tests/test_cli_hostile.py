@@ -236,3 +236,20 @@ def test_export_to_dev_stdout_through_a_pipe():
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["n"] == 10  # the file alone: the note went to stderr
     assert "wrote /dev/stdout" in proc.stderr
+
+
+@pytest.mark.parametrize("argv", [
+    ["plot", "foot", "--case", "24", "--params", "{f}", "--out", "{f}"],
+    ["report", "{f}", "--params", "{f}"],
+    ["report", "{f}", "--bench", "{f}"],
+    ["export", "--case", "24", "--params", "{f}", "--out", "{f}", "--format", "json"],
+])
+def test_no_command_overwrites_its_input(capsys, tmp_path, argv):
+    """plot foot and report replaced their --params (or --bench) file with the output."""
+    suffix = {"plot": ".png", "report": ".md", "export": ".json"}[argv[0]]
+    path = tmp_path / ("in" + suffix)
+    text = parameters_to_toml(PARAMS)
+    path.write_text(text)
+    code, _, err = run(capsys, *[a.replace("{f}", str(path)) for a in argv])
+    assert_refused(code, err, "refusing to overwrite an input")
+    assert path.read_text() == text

@@ -32,6 +32,7 @@ from ._common import (
     ArgumentParser,
     _print_help,
     command,
+    refuse_output_is_input,
 )
 
 __all__ = ["COMMANDS", "build_parser", "command", "main"]
@@ -105,6 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_ERROR
     try:
+        refuse_output_is_input(args)
         return int(args.func(args))
     except FootqpError as exc:
         print(f"footqp: error: {exc}", file=sys.stderr)

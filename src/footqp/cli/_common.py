@@ -20,6 +20,7 @@ __all__ = [
     "command",
     "json_stdout",
     "labelled_load_case",
+    "refuse_output_is_input",
 ]
 
 Registrar = Callable[["argparse._SubParsersAction"], None]
@@ -55,6 +56,40 @@ class ArgumentParser(argparse.ArgumentParser):
     def error(self, message: str):  # type: ignore[override]
         self.print_usage(sys.stderr)
         self.exit(EXIT_ERROR, f"footqp: error: {message} (see `{self.prog} --help`)\n")
+
+
+#: Flags that name files a command reads, and files it writes (``args`` attribute names).
+_INPUT_FLAGS = ("params", "bench")
+_OUTPUT_FLAGS = ("out",)
+
+
+def refuse_output_is_input(args: argparse.Namespace) -> None:
+    """Raise unless every output file differs from every input file (any command).
+
+    ``footqp report p.md --params p.md`` or ``plot foot --params p.png --out p.png`` would
+    replace the parameter file with the output; a symlink or a second name for the same
+    file is caught too (``os.path.samefile``).
+    """
+    from ..errors import FootqpError
+
+    if getattr(getattr(args, "func", None), "__module__", "").endswith(".sweep"):
+        return  # footqp sweep checks its inputs itself, with its .partial files
+    for o in _OUTPUT_FLAGS:
+        out = getattr(args, o, None)
+        if not isinstance(out, (str, os.PathLike)) or os.fspath(out) in ("", "-"):
+            continue
+        for i in _INPUT_FLAGS:
+            src = getattr(args, i, None)
+            if not isinstance(src, (str, os.PathLike)) or not os.fspath(src):
+                continue
+            try:
+                same = (os.path.isfile(src) and os.path.exists(out)
+                        and os.path.samefile(src, out))
+            except OSError:  # a name too long, a loop: the command reports it
+                same = False
+            if same:
+                raise FootqpError(f"the output {os.fspath(out)!r} is the --{i} file: "
+                                  "refusing to overwrite an input")
 
 
 def _add_params(p) -> None:

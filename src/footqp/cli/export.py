@@ -37,7 +37,6 @@ def _register_export(sub) -> None:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    import os
     import sys
     from pathlib import Path
 
@@ -59,11 +58,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         )
     if not to_stdout:
         _check_out(out, args.out)
-    params_path = Path(args.params)
-    if (not to_stdout and params_path.is_file() and out.exists()
-            and os.path.samefile(params_path, out)):
-        raise ProblemFileError(f"--out {args.out!r} is the --params file: refusing to "
-                               "overwrite an input")
+    # --out naming the --params file is refused for every command (cli.main)
     params = load_parameters(args.params)
     case, label = labelled_load_case(args, params)
     foot = assemble(params, case)
