@@ -599,3 +599,29 @@ def test_plot_written(tmp_path, foot_params):
               out=tmp_path / "h.csv")
     again = plot_sweep(tmp_path / "h.csv", "heel_load", tmp_path / "heel.png")
     assert again.stat().st_size > 1000
+
+
+def test_signal_during_the_final_rename_keeps_the_output(tmp_path, foot_params, monkeypatch):
+    """A SIGTERM as the finished file is renamed into place: the output stays, and says so."""
+    import os
+    import signal
+
+    import footqp.sweep.writers as writers
+    from footqp.sweep import SweepInterrupted
+
+    commit = writers.TableWriter.commit
+
+    def commit_then_signal(self):
+        done = commit(self)
+        os.kill(os.getpid(), signal.SIGTERM)  # held by run_sweep until the commit returns
+        return done
+
+    monkeypatch.setattr(writers.TableWriter, "commit", commit_then_signal)
+    before = signal.getsignal(signal.SIGTERM)
+    out = tmp_path / "done.csv"
+    with pytest.raises(SweepInterrupted) as info:
+        run_sweep(foot_params, grid_table(beta_deg="0:2:1", alpha_deg=10), out=out)
+    assert info.value.exit_code == 143 and info.value.written == str(out)
+    assert "all 3 rows are in" in info.value.message
+    assert _n(read_table(out)) == 3 and sorted(p.name for p in tmp_path.iterdir()) == ["done.csv"]
+    assert signal.getsignal(signal.SIGTERM) is before  # the caller's handler is back

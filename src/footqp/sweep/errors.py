@@ -36,12 +36,15 @@ class SweepInterrupted(KeyboardInterrupt):
     partial
         The ``<out>.partial`` file holding them (``None``: nothing was kept, or
         the output was stdout).
+    written
+        The finished output, when the signal came as it was renamed into place.
     """
 
-    def __init__(self, signum: int, rows: int, partial: str | None):
+    def __init__(self, signum: int, rows: int, partial: str | None, written: str | None = None):
         self.signum = int(signum)
         self.rows = int(rows)
         self.partial = partial
+        self.written = written
         super().__init__(self.message)
 
     @property
@@ -54,6 +57,9 @@ class SweepInterrupted(KeyboardInterrupt):
         import signal
 
         name = signal.Signals(self.signum).name
+        if self.written:
+            return f"interrupted by {name} as the run finished: all {self.rows} rows are in " \
+                f"{self.written}"
         if self.partial:
             kept = f"the {self.rows} rows solved are in {self.partial}"
         elif self.rows:

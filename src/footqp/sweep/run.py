@@ -328,7 +328,8 @@ def run_sweep(
         # the plot reads lift-off / slack from R, T (and gap, slack for its contours)
         keep_names = (*source.names, "R0", *(f"{q}{j + 1}{u}" for q, u in (
             ("R", ""), ("T", ""), ("gap", "_cm"), ("slack", "_cm")) for j in range(N_RAYS)))
-        done = {"blocks": 0, "keep": 0}  # blocks written in order; dataset parts to keep
+        # blocks written in order; dataset parts to keep; the output once renamed into place
+        done = {"blocks": 0, "keep": 0, "written": None}
         try:
             if dataset:
                 writer = Dataset(out)
@@ -383,10 +384,15 @@ def run_sweep(
                 client, cluster = dask_client(scheduler, workers)
                 n_workers = run_distributed(client, task, params, items, sink)
             bar.close()
-            written = writer.commit()
+            with sig.held():  # all or nothing: no signal between the rename and the return
+                written = done["written"] = writer.commit()
         except BaseException as exc:
             sig.quiet()
             bar.close()
+            if done["written"] is not None and isinstance(exc, KeyboardInterrupt):
+                # the signal came as the finished output was renamed into place: keep it
+                raise SweepInterrupted(getattr(exc, "signum", signal.SIGINT), writer.rows,
+                                       None, written=done["written"]) from None
             _close(client, cluster)  # no task writes a part after this
             client = cluster = None
             partial = None
