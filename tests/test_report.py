@@ -239,3 +239,38 @@ def test_docs_model_citations_resolve_and_quoted_numbers_hold(report):
     assert round(inferred["l_pj = x_0j - x_R + δx_j"], 2) == 0.06
     assert round(inferred["tan θ_j = h / (x_0j - x_R)"], 2) == 0.09
     assert inferred["E_p = 2.5e3 N/cm²"] >= 0.5 and inferred["E_p = 2.5e5 N/cm²"] >= 0.5
+
+
+def test_report_text_follows_the_data_not_hand_written_numbers(report):
+    """What the report prints about the OCR fixes, E_p and D_out is read from the data of the
+    run: the packaged Table 1 and the parameter set (not constants in report.py)."""
+    from footqp import load_parameters
+    from footqp.report import _inferred_evidence
+
+    fresh = reproduce_paper()
+    by = {c["case"]: c for c in fresh["cases"]}
+    for x in report["discrepancies"]["ocr"]:
+        k = ("T1", "T2", "T3", "T4", "T5", "M").index(x["column"])
+        assert x["used"] == [*by[x["case"]]["published"]["T"], by[x["case"]]["published"]["M"]][k]
+    assert {(x["case"], x["used"]) for x in report["discrepancies"]["ocr"]} == {
+        (1, -0.007), (6, 0.381), (23, 0.411)}
+    # D_out row 3, ray 2: the alternative is the value with every other entry's wall
+    params = load_parameters("salathe1986")
+    do = report["discrepancies"]["section"]["dout"]
+    assert do["printed"] == params.outer_diameter_cm[2][1] == 1.39
+    walls = (np.asarray(params.outer_diameter_cm) - np.asarray(params.inner_diameter_cm)) / 2
+    assert do["alternative"] == pytest.approx(params.inner_diameter_cm[2][1]
+                                              + 2 * np.delete(walls.ravel(), 6)[0])
+    md = render_markdown(report)
+    assert f"is printed {do['printed']:g} and kept" in md
+    assert f"Setting it to {do['alternative']:g} " in md
+    # E_p labels follow the parameter set: a set with another E_p reports its own value
+    other = params.replace(aponeurosis_modulus_N_per_cm2=3.0e4)
+    labels = [x["choice"] for x in _inferred_evidence(other, reproduce_paper(other))
+              if x["field"] == "aponeurosis_modulus_N_per_cm2"]
+    assert labels == ["E_p = 3.0e4 N/cm² (used)", "E_p = 3.0e5 N/cm²", "E_p = 3.0e3 N/cm²"]
+    # the rounding table prints how far past the boundary, never a bare 0.00000
+    section = md.split("### Rounding analysis")[1].split("## 3.")[0]
+    assert "0.00000 |" not in section
+    n = len(report["table1"])
+    assert f"({n} × 5 T and {n} M)" in md

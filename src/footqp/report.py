@@ -45,11 +45,12 @@ __all__ = ["OCR_FIXES", "ReportError", "build_report", "write_report"]
 class ReportError(FootqpError, ValueError):
     """A report that cannot be written as asked (format, benchmark file)."""
 
-#: Table 1 entries whose OCR text the packaged data correct: (case, column, OCR text, value).
-OCR_FIXES: tuple[tuple[int, str, str, float], ...] = (
-    (1, "T1", "0.007 (the minus sign lost)", -0.007),
-    (6, "T2", "0.38 1", 0.381),
-    (23, "T2", "OAl L", 0.411),
+#: Table 1 entries whose OCR text the packaged data correct: (case, column, OCR text).  The
+#: value used is read from the packaged Table 1 by the run that writes the report.
+OCR_FIXES: tuple[tuple[int, str, str], ...] = (
+    (1, "T1", "0.007 (the minus sign lost)"),
+    (6, "T2", "0.38 1"),
+    (23, "T2", "OAl L"),
 )
 
 #: Backends of the quick solver run (those installed are used).
@@ -162,14 +163,17 @@ def _section_evidence(params, main, section) -> dict[str, Any]:
         "section_A_positive": bool(np.all(np.asarray(c1["section_diagonal"]["A"]) > 0)),
         "printed_A_negative": bool(np.all(np.asarray(c1["printed_diagonal"]["A"]) < 0)),
     }
-    # D_out row 3, ray 2: printed 1.39; 1.37 would give a 1 mm wall like every other entry
+    # D_out row 3, ray 2 (printed 1.39): the value that gives it the wall every other entry
+    # has (1 mm in the packaged set: 1.37)
+    walls = (np.asarray(params.outer_diameter_cm) - np.asarray(params.inner_diameter_cm)) / 2
+    others = np.delete(walls.ravel(), 2 * walls.shape[1] + 1)
+    common_wall = float(np.median(others))
     d = np.array(params.outer_diameter_cm, dtype=float)
-    d[2, 1] = 1.37
+    d[2, 1] = round(float(params.inner_diameter_cm[2][1]) + 2 * common_wall, 6)
     from .reproduce import reproduce_paper
 
     alt = params.replace(outer_diameter_cm=d)
     alt_c1 = reproduce_paper(alt, cases=[1])["matrices"]["case1"]["section_over_printed"]
-    walls = (np.asarray(params.outer_diameter_cm) - np.asarray(params.inner_diameter_cm)) / 2
     alt_main = reproduce_paper(alt)
     table_change = max(
         float(np.abs(np.subtract([*a["bilateral"]["T"], a["bilateral"]["M"]],
@@ -181,6 +185,7 @@ def _section_evidence(params, main, section) -> dict[str, Any]:
         "section_table1": _max_diff(section),
         "dout": {
             "printed": float(params.outer_diameter_cm[2][1]),
+            "alternative": float(d[2, 1]),
             "wall_mm": float(walls[2, 1] * 10),
             "other_walls_mm": sorted({round(float(w) * 10, 6) for w in walls.ravel()}
                                      - {round(float(walls[2, 1]) * 10, 6)}),
@@ -196,12 +201,18 @@ def _inferred_evidence(params, main) -> list[dict[str, Any]]:
     from .reproduce import reproduce_paper
 
     span = np.asarray(params.head_x_cm) - params.heel_x_cm
+    ep = float(params.aponeurosis_modulus_N_per_cm2)  # the exponent is illegible in print
+
+    def sci(x: float) -> str:  # 25000 -> "2.5e4"
+        mantissa, exponent = f"{x:.1e}".split("e")
+        return f"{mantissa}e{int(exponent)}"
+
     alternatives = [
-        ("aponeurosis_modulus_N_per_cm2", "E_p = 2.5e4 N/cm² (used)", params),
-        ("aponeurosis_modulus_N_per_cm2", "E_p = 2.5e5 N/cm²",
-         params.replace(aponeurosis_modulus_N_per_cm2=2.5e5)),
-        ("aponeurosis_modulus_N_per_cm2", "E_p = 2.5e3 N/cm²",
-         params.replace(aponeurosis_modulus_N_per_cm2=2.5e3)),
+        ("aponeurosis_modulus_N_per_cm2", f"E_p = {sci(ep)} N/cm² (used)", params),
+        ("aponeurosis_modulus_N_per_cm2", f"E_p = {sci(10 * ep)} N/cm²",
+         params.replace(aponeurosis_modulus_N_per_cm2=10 * ep)),
+        ("aponeurosis_modulus_N_per_cm2", f"E_p = {sci(ep / 10)} N/cm²",
+         params.replace(aponeurosis_modulus_N_per_cm2=ep / 10)),
         ("aponeurosis_length_cm", "l_pj = x_0j - x_R (used)", params),
         ("aponeurosis_length_cm", "l_pj = x_0j - x_R + δx_j",
          params.replace(aponeurosis_length_cm=span + np.asarray(params.windlass_lever_cm))),
@@ -218,10 +229,11 @@ def _inferred_evidence(params, main) -> list[dict[str, Any]]:
 def _ocr_evidence(main) -> list[dict[str, Any]]:
     by = {c["case"]: c for c in main["cases"]}
     out = []
-    for case, col, text, value in OCR_FIXES:
+    for case, col, text in OCR_FIXES:
         k = _COLS.index(col)
         calc = [*by[case]["bilateral"]["T"], by[case]["bilateral"]["M"]][k]
-        out.append({"case": case, "column": col, "ocr": text, "used": value,
+        used = [*by[case]["published"]["T"], by[case]["published"]["M"]][k]
+        out.append({"case": case, "column": col, "ocr": text, "used": float(used),
                     "computed": calc})
     return out
 

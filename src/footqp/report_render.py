@@ -230,19 +230,22 @@ def _content(w, r: dict[str, Any]) -> None:
     w.table(header, rows, ident="table1")
     ro = r["rounding"]
     w.h(3, "Rounding analysis", "rounding")
+    n_cases = len(r["table1"])
     w.p(f"Rounded to three decimals, {ro['identical']} of the {ro['total']} printed numbers "
-        f"(28 × 5 T and 28 M) come out identical. The other {len(ro['misses'])} differ by "
-        f"one unit in the last digit, each within {ro['max_past_boundary']:.5f} of the "
-        "rounding boundary (printed ± 0.0005):")
+        f"({n_cases} × 5 T and {n_cases} M) come out identical. The other "
+        f"{len(ro['misses'])} differ by one unit in the last digit, each within "
+        f"{ro['max_past_boundary']:.5f} of the rounding boundary (printed ± 0.0005):")
     w.table(["case", "column", "printed", "computed", "past the boundary by"],
-            [[str(x["case"]), x["column"], f"{x['published']:.3f}", _f(x["computed"], 5),
-              f"{x['past_boundary']:.5f}"] for x in ro["misses"]])
+            [[str(x["case"]), x["column"], f"{x['published']:.3f}", _f(x["computed"], 6),
+              f"{x['past_boundary']:.1e}"] for x in ro["misses"]])
 
     mats = r["matrices"]
     w.h(2, "3. The case-1 and case-2 matrices against print", "matrices")
     c2 = mats["case2"]
+    n_entries = sum(len(row) for k in "ABCD" for row in c2["computed"][k])
     w.p(f"Case 2 (rigid metatarsals, α = 1 deg per W L: the joints alone): "
-        f"{100 - c2['entries_differing_at_4_decimals']} of 100 entries equal the printed ones "
+        f"{n_entries - c2['entries_differing_at_4_decimals']} of {n_entries} entries equal "
+        f"the printed ones "
         f"at 4 decimals; max |difference| before rounding: "
         + ", ".join(f"{k} {c2['max_abs_difference'][k]:.1e}" for k in "ABCD")
         + ". Work-conjugate symmetry of the computed matrices: "
@@ -342,15 +345,17 @@ def _content(w, r: dict[str, Any]) -> None:
             [[str(x["case"]), x["column"], x["ocr"], f"{x['used']:.3f}",
               _diff_cell(x["computed"], x["computed"] - x["used"])] for x in d["ocr"]])
     do = s["dout"]
-    w.h(3, "6.5 D_out, row 3, ray 2 is printed 1.39 and kept")
+    w.h(3, f"6.5 D_out, row 3, ray 2 is printed {do['printed']:g} and kept")
     w.p(f"Its wall is {do['wall_mm']:.2f} mm; every other wall is "
-        + ", ".join(f"{x:g}" for x in do["other_walls_mm"]) + " mm. Setting it to 1.37 "
+        + ", ".join(f"{x:g}" for x in do["other_walls_mm"])
+        + f" mm. Setting it to {do['alternative']:g} "
         f"changes ray 2's section/printed ratios (a*, b*, c*) from "
         f"{_vec(do['ratio_ray2_printed'], 3)} to {_vec(do['ratio_ray2_137'], 3)}; Table 1 "
         f"computed with the printed diagonals changes by {do['table1_change_printed_model']:.1e}.")
 
     w.h(2, "7. The exact-kinematics cases", "exact")
-    w.p("All 28 cases with the sin θ_j terms of eqs. (3) and (5) kept; for the cases whose "
+    w.p(f"All {len(r['exact_cases'])} cases with the sin θ_j terms of eqs. (3) and (5) kept; "
+        "for the cases whose "
         "bilateral solution is not physical, the contact solution.")
     w.table(["case", "load case", "max |ΔT| vs Table 1", "|ΔM|", "bilateral R1..R5",
              "not physical", "contact R1..R5", "lifted", "slack"],
