@@ -253,3 +253,27 @@ def test_no_command_overwrites_its_input(capsys, tmp_path, argv):
     code, _, err = run(capsys, *[a.replace("{f}", str(path)) for a in argv])
     assert_refused(code, err, "refusing to overwrite an input")
     assert path.read_text() == text
+
+
+@pytest.mark.parametrize("argv", [
+    ["sweep", "--beta-deg", "0", "--alpha-deg", "10", "--no-progress", "--out", "{d}.csv"],
+    ["sweep", "--beta-deg", "0,1", "--alpha-deg", "10", "--no-progress", "--out", "{t}",
+     "--plot", "{d}.png"],
+    ["plot", "foot", "--case", "24", "--out", "{d}.png"],
+    ["report", "{d}.md"],
+])
+def test_no_writer_renames_over_a_device(capsys, tmp_path, argv):
+    """The atomic writers rename a temporary file over their target: over /dev/null (as
+    root) that replaced the device node with a regular file."""
+    if os.geteuid() != 0:
+        pytest.skip("mknod needs root")
+    node = tmp_path / "null"
+    suffix = Path(next(a for a in argv if "{d}" in a)).suffix
+    node = node.with_suffix(suffix)
+    os.mknod(node, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    argv = [a.replace("{d}" + suffix, str(node)).replace("{t}", str(tmp_path / "t.csv"))
+            for a in argv]
+    code, _, err = run(capsys, *argv)
+    assert_refused(code, err, "is a device or FIFO")
+    assert stat.S_ISCHR(os.stat(node).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [node.name]

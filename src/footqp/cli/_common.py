@@ -60,7 +60,7 @@ class ArgumentParser(argparse.ArgumentParser):
 
 #: Flags that name files a command reads, and files it writes (``args`` attribute names).
 _INPUT_FLAGS = ("params", "bench")
-_OUTPUT_FLAGS = ("out",)
+_OUTPUT_FLAGS = ("out", "plot")
 
 
 def refuse_output_is_input(args: argparse.Namespace) -> None:
@@ -70,11 +70,27 @@ def refuse_output_is_input(args: argparse.Namespace) -> None:
     replace the parameter file with the output; a symlink or a second name for the same
     file is caught too (``os.path.samefile``).
     """
+    import stat
+
     from ..errors import FootqpError
 
-    if getattr(getattr(args, "func", None), "__module__", "").endswith(".sweep"):
-        return  # footqp sweep checks its inputs itself, with its .partial files
+    module = getattr(getattr(args, "func", None), "__module__", "")
     for o in _OUTPUT_FLAGS:
+        out = getattr(args, o, None)
+        if module.endswith(".export") or not isinstance(out, (str, os.PathLike)):
+            continue  # export writes into a device itself
+        try:
+            mode = os.stat(out).st_mode
+        except OSError:
+            continue
+        if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+            # the writers rename a temporary file over the target: over /dev/null (as root)
+            # that would replace the device node with a regular file
+            raise FootqpError(f"the output {os.fspath(out)!r} (--{o}) is a device or FIFO, "
+                              "not a file: give a file name (or - for stdout, where offered)")
+    if module.endswith(".sweep"):
+        return  # footqp sweep checks its inputs itself, with its .partial files
+    for o in ("out",):
         out = getattr(args, o, None)
         if not isinstance(out, (str, os.PathLike)) or os.fspath(out) in ("", "-"):
             continue
