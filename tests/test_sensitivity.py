@@ -583,3 +583,24 @@ def test_valid_inputs_are_the_accepted_ones(case):
         else:
             with pytest.raises(JacobianError):
                 jacobian(PARAMS, case, [name], solver=SOLVER)
+
+
+def test_moment_at_its_limit_has_only_one_side():
+    """At the largest moment the heads can balance (all of W on the longest ray, beyond
+    it the foot tips) the right derivative in the moment does not exist: a clear error
+    naming the input and side (not a solver failure); the other inputs are returned."""
+    x0 = np.asarray(PARAMS.head_x_cm) / PARAMS.foot_length_cm
+    limit = float(x0.max())  # d_j = x_0j with the heel down
+    case = footqp.LoadCase(moment=limit, alpha_deg=3.0, beta_deg=-5.0)
+    sol = footqp.solve(PARAMS, case, solver=SOLVER)
+    assert sol.R[int(np.argmax(x0))] == pytest.approx(1.0) and sol.R0 == pytest.approx(0.0)
+    with pytest.raises(JacobianError, match="moment: no right derivative"):
+        jacobian(PARAMS, case, ["beta_deg", "moment"], solution=sol)
+    jac = jacobian(PARAMS, case, ["beta_deg", "alpha_deg"], solution=sol)
+    assert jac.degenerate and np.isfinite(jac.matrix).all() and np.isfinite(jac.left).all()
+    # just below the limit the derivative in the moment exists: differences from below
+    below = case.replace(moment=limit - 1e-4)
+    left = jacobian(PARAMS, below, ["moment"], solver=SOLVER).matrix[:, 0]
+    y0 = _outputs(PARAMS, case)[0]
+    fd = (y0 - _outputs(PARAMS, case.replace(moment=limit - 1e-6))[0]) / 1e-6
+    np.testing.assert_allclose(fd, left, rtol=0, atol=1e-6 * np.abs(left).max())

@@ -381,11 +381,16 @@ def _cone(rows: _Rows, weak_b, weak_i, r_e: np.ndarray) -> np.ndarray:
         if viol <= 1e-10 * size:
             break
     if best is None or not best_violation <= 1e-8:
-        from .errors import SolverError
-
-        raise SolverError("jacobian", "no choice of the weakly active constraints satisfies "
-                          f"the critical cone's KKT signs (violation {best_violation:.1e})")
+        # H is positive definite on the free forces, so a feasible critical cone has one
+        # minimiser and the enumeration finds it: none means the linearised constraints
+        # cannot be met -- the load case stops being solvable that way
+        raise EmptyCone(best_violation)
     return best
+
+
+class EmptyCone(Exception):
+    """The critical cone's linearised constraints cannot be met along a direction: no
+    one-sided derivative exists there (internal; :mod:`footqp.sensitivity` explains it)."""
 
 
 def _directional(rows, derivs, rhs, weak, d) -> np.ndarray:

@@ -50,6 +50,7 @@ from ._kkt_sensitivity import (
     OUTPUTS,
     TIED_PRINTED,
     TIED_PRINTED_PARTNER,
+    EmptyCone,
     _check_linearised,
     _constraint_names,
     _derivative,
@@ -275,7 +276,11 @@ class Jacobian:
                                     f"({list(self.inputs)}), got {d.size}")
         if not self.degenerate:
             return self.matrix @ d
-        return _directional(self._rows, self._derivs, self._rhs, self._weak, d)
+        try:
+            return _directional(self._rows, self._derivs, self._rhs, self._weak, d)
+        except EmptyCone:
+            along = dict(zip(self.inputs, d.tolist(), strict=True))
+            raise JacobianError(_no_one_sided(f"direction {along}", self.degenerate)) from None
 
     def as_dict(self) -> dict:
         """JSON-ready: ``inputs``, ``outputs``, ``matrix``, ``degenerate`` (and ``left``
@@ -403,10 +408,15 @@ def jacobian(
         left_ok = _one_sided_ok(rows, weak_b, weak_i, rhs, sol, -1.0)[0]
         matrix, left = matrix.copy(), matrix.copy()
         for i in range(k):
-            if not right_ok[i]:
-                matrix[:, i] = _directional(rows, derivs, rhs, weak, eye[i])
-            if not left_ok[i]:
-                left[:, i] = -_directional(rows, derivs, rhs, weak, -eye[i])
+            for ok, out, sign, side in ((right_ok, matrix, 1.0, "right"),
+                                        (left_ok, left, -1.0, "left")):
+                if ok[i]:
+                    continue
+                try:
+                    out[:, i] = sign * _directional(rows, derivs, rhs, weak, sign * eye[i])
+                except EmptyCone:
+                    raise JacobianError(_no_one_sided(
+                        f"{inputs[i].name}: no {side} derivative", names)) from None
     for a in (matrix, left):
         a.setflags(write=False)
     return Jacobian(
@@ -414,6 +424,12 @@ def jacobian(
         degenerate=names, solution=solution, _rows=rows, _derivs=derivs, _rhs=rhs,
         _weak=(weak_b[0], weak_i[0]),
     )
+
+
+def _no_one_sided(what: str, weak) -> str:
+    return (f"{what} at this point: moving the input that way the contact problem has no "
+            "solution (a prescribed moment at its limit, the foot about to tip; weakly active: "
+            + ", ".join(weak) + "); leave that input out of wrt, or step back from the limit")
 
 
 def _check_solution_of(solution, params: FootParameters, case: LoadCase, n_points: int):
@@ -531,10 +547,14 @@ def batch_jacobian(inputs: list[_Input], rows: _Rows, *, first_row: int = 0) -> 
             d1 = [_derivative(one, i) for i in inputs]
             rhs1 = _rhs(one, d1)
             weak = (weak_b[r], weak_i[r])
-            for i in np.flatnonzero(~ok[1.0][r]):
-                matrix[r, :, i] = _directional(one, d1, rhs1, weak, eye[i])
-            for i in np.flatnonzero(~ok[-1.0][r]):
-                left[r, :, i] = -_directional(one, d1, rhs1, weak, -eye[i])
+            for sign, out, side in ((1.0, matrix, "right"), (-1.0, left, "left")):
+                for i in np.flatnonzero(~ok[sign][r]):
+                    try:
+                        out[r, :, i] = sign * _directional(one, d1, rhs1, weak, sign * eye[i])
+                    except EmptyCone:
+                        raise JacobianError(_no_one_sided(
+                            f"row {first_row + r}: {inputs[i].name}: no {side} derivative",
+                            _constraint_names(weak_b[r], weak_i[r]))) from None
     return BatchJacobian(tuple(i.name for i in inputs), OUTPUTS, matrix, left, degenerate)
 
 
