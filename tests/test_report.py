@@ -203,8 +203,25 @@ def test_bench_csv(tmp_path):
     path.write_text("set,solver,accuracy,scale,polish,n,success_rate,runtime_median_us,"
                     "max_err_x\npaper,clarabel,default,yes,yes,56,1,314,0\n")
     data = _bench_rows(path)
-    assert data["rows"] == [["paper", "clarabel", "default", "yes", "yes", "56", "1", "314",
-                             "0"]]
+    assert data["rows"] == [["paper", "clarabel", "default", "yes", "yes", "56", "100.0 %",
+                             "314", "0.0e+00"]]
+    # a real benchmark file: the summary keeps the default-accuracy scaled rows, all folded
+    from pathlib import Path
+
+    real = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "solvers.csv"
+    if real.exists():
+        import csv
+
+        with open(real, newline="", encoding="utf-8") as fh:
+            raw = list(csv.DictReader(fh))
+        data = _bench_rows(real)
+        assert len(data["all_rows"]) == len(raw)
+        keep = [r for r in raw if r["accuracy"] == "default" and r["scale"] == "yes"]
+        assert len(data["rows"]) == len(keep) < len(raw)
+        for row, r in zip(data["rows"], keep, strict=True):
+            assert row[:2] == [r["set"], r["solver"]]
+            assert float(row[6].rstrip(" %")) == pytest.approx(100 * float(r["success_rate"]),
+                                                                abs=0.05)
     bad = tmp_path / "b.csv"
     bad.write_text("a,b\n1,2\n")
     code = main(["report", str(tmp_path / "x.html"), "--bench", str(bad)])

@@ -316,8 +316,21 @@ def _bench_rows(path) -> dict[str, Any]:
     if not rows or missing:
         raise ReportError(f"--bench {os.fspath(path)!r}: not a solver benchmark CSV "
                          f"(missing columns {missing or list(keep)})")
+    def cells(r):  # numbers as a reader wants them: %, whole microseconds, 2 digits
+        out = [r[k] for k in keep[:6]]
+        try:
+            out += [f"{100 * float(r['success_rate']):.1f} %",
+                    f"{float(r['runtime_median_us']):.0f}", f"{float(r['max_err_x']):.1e}"]
+        except ValueError as exc:
+            raise ReportError(f"--bench {os.fspath(path)!r}: not a number in a row of "
+                              f"{r['set']!r}/{r['solver']!r}: {exc}") from None
+        return out
+
+    # the summary: every backend at its default accuracy on scaled data; all rows folded
+    summary = [cells(r) for r in rows if r["accuracy"] == "default" and r["scale"] == "yes"]
     return {"source": os.fspath(path), "columns": keep,
-            "rows": [[r[k] for k in keep] for r in rows]}
+            "rows": summary or [cells(r) for r in rows], "all_rows": [cells(r) for r in rows],
+            "summary_rule": "default accuracy, scaled data" if summary else "every row"}
 
 
 def _quick_solvers(params, solvers: Sequence[str]) -> dict[str, Any]:

@@ -368,6 +368,15 @@ def _content(w, r: dict[str, Any]) -> None:
 
     sv = r["solvers"]
     w.h(2, "8. Solvers", "solvers")
+    if "all_rows" in sv:  # a benchmark CSV: the summary rows, then every row folded
+        w.p(f"Source: {sv['source']}; below: {sv['summary_rule']} "
+            f"({len(sv['rows'])} of {len(sv['all_rows'])} rows). success_rate: solved and "
+            "within the setting's tolerance of the exact answer; runtime: median µs.")
+        w.table(list(sv["columns"]), sv["rows"], ident="solvers", left=5)
+        w.details(f"All {len(sv['all_rows'])} rows of {sv['source']}")
+        w.table(list(sv["columns"]), sv["all_rows"], left=5)
+        w.end_details()
+        return
     w.p(f"Source: {sv['source']}.")
     w.table(list(sv["columns"]), sv["rows"], ident="solvers", left=1)
 
