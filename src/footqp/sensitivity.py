@@ -442,14 +442,15 @@ def _check_solution_of(solution, params: FootParameters, case: LoadCase, n_point
                         f"{type(solution).__name__}")
     if foot.case != case:
         raise ValueError("solution is not the solution of this case")
-    mine, ref = foot.contact_problem, assemble(params, case, n_points=n_points).contact_problem
-    for name in ("P", "q", "A", "b", "G", "h"):
-        a, b = np.asarray(getattr(mine, name)), np.asarray(getattr(ref, name))
+    ref = assemble(params, case, n_points=n_points)
+    # the QP's data follow from these (H, g; the moment row and M from the arms)
+    for name in ("hessian", "linear", "arm", "heel_arm", "theta"):
+        a, b = np.asarray(getattr(foot, name)), np.asarray(getattr(ref, name))
         size = max(np.abs(b).max(initial=0.0), 1e-300)
         if a.shape != b.shape or not np.abs(a - b).max(initial=0.0) <= 1e-12 * size:
             raise ValueError(
-                f"solution is not the solution of this foot: its QP's {name} differs from "
-                f"the assembly of params and case (n_points={n_points}); solve this foot, or "
+                f"solution is not the solution of this foot: its {name} differs from the "
+                f"assembly of params and case (n_points={n_points}); solve this foot, or "
                 "pass the parameter set, n_points and compliance it was solved with"
             )
 
