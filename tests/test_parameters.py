@@ -603,3 +603,16 @@ def test_integers_beyond_a_double(foot_params, text):
     line = next(ln for ln in toml.splitlines() if ln.startswith(key + " ="))
     _raises_field(key, lambda: parameters_from_toml(toml.replace(line, text)),
                   in_message="overflows")
+
+
+@pytest.mark.parametrize("joint", ["a.b", "calcanéocuboïde", "x-y"])
+def test_per_joint_alpha_table_round_trips_any_typable_name(foot_params, joint):
+    """A bare TOML key ``a.b`` is a dotted key (a nested table): the alpha table of a joint
+    named a.b did not load back.  Keys are quoted when TOML needs it."""
+    j = foot_params.proximal_joints[-1]
+    joints = (*foot_params.proximal_joints[:-1],
+              Joint(name=joint, rays=j.rays, x_cm=j.x_cm, y_cm=j.y_cm))
+    names = [*foot_params.joint_names[:-1], joint]
+    p = foot_params.replace(proximal_joints=joints,
+                            joint_alpha_deg_per_WL={n: float(i) for i, n in enumerate(names)})
+    assert parameters_from_toml(parameters_to_toml(p)) == p

@@ -157,6 +157,13 @@ def _toml_string(text: str) -> str:
     return '"' + "".join(out) + '"'
 
 
+def _toml_key(key: str) -> str:
+    """A bare key when TOML allows one, else quoted (``a.b`` bare would be a dotted key)."""
+    if key and all(c.isascii() and (c.isalnum() or c in "_-") for c in key):
+        return key
+    return _toml_string(key)
+
+
 def _fmt(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -198,7 +205,7 @@ def parameters_to_toml(params: FootParameters) -> str:
         if key in data:
             lines.append("\n" + _comment(key) + f"[{key}]\n")
             for k, v in data[key].items():
-                lines.append(f"{k} = {_fmt(v)}\n")
+                lines.append(f"{_toml_key(k)} = {_fmt(v)}\n")
     lines.append("\n" + _comment("proximal_joints"))
     for j in data["proximal_joints"]:
         lines.append("[[proximal_joints]]\n")

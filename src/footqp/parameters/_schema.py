@@ -205,7 +205,7 @@ class Joint:
 
 
 #: A joint name: typed back in ``joint_alpha_deg:<name>`` lists and TOML keys.
-_JOINT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.\-]*")
+_JOINT_NAME = re.compile(r"[^\W\d_][\w.\-]*")  # a letter (any script), then word chars
 
 
 # ------------------------------------------------------------ strict types
