@@ -346,6 +346,10 @@ def test_reset_block_equals_footqp_solve_on_random_cases(params):
                 values["heel_load"] = float(rng.uniform(0.0, 0.6))
             if "moment" in block.parameters:
                 values["moment"] = float(rng.uniform(0.05, 0.5))
+            if HAS_OFFSETS:
+                s = rng.uniform(0.0, 0.3, 5)
+                s[rng.integers(5)] = 0.0
+                values["floor_offset_cm"] = s
             block.set(**values)
             assert prob.is_dpp()
             sol = block.solve()
