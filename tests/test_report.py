@@ -150,6 +150,19 @@ def test_markdown_has_the_same_content(report):
     assert len(rows) == 28
     assert md.count("](data:image/png;base64,") == 6
     assert "## 6. The paper's discrepancies, with their evidence" in md
+    # every Markdown table keeps its columns: a '|' inside a header or cell (max |ΔT|) is
+    # escaped, so each row splits into as many cells as its header
+    blocks, block = [], []
+    for ln in md.splitlines():
+        if ln.startswith("|"):
+            block.append(ln)
+        elif block:
+            blocks.append(block)
+            block = []
+    assert len(blocks) >= 10
+    for block in blocks:
+        widths = {len(re.split(r"(?<!\\)\|", ln)) for ln in block}
+        assert len(widths) == 1, block[:2]
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (.ci/run installs it)")

@@ -129,7 +129,7 @@ class _Markdown:
             mark = _MD_MARKS.get(cls, "")  # Markdown has no colours: marks instead
             return (str(text) + mark).replace("|", "\\|")
 
-        lines = ["| " + " | ".join(header) + " |",
+        lines = ["| " + " | ".join(h.replace("|", "\\|") for h in header) + " |",
                  "|" + "|".join("---" if k < left else "---:" for k in range(len(header))) + "|"]
         lines += ["| " + " | ".join(cell(c) for c in row) + " |" for row in rows]
         self.out.append("\n".join(lines) + "\n")
