@@ -105,8 +105,8 @@ def test_ctrl_c_to_the_process_group_with_workers(tmp_path):
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline and proc.poll() is None:
         tmps = [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
-        # parts are kept once the client has taken their results in order: wait for a few
-        if tmps and len([p for p in tmps[0].iterdir() if p.suffix == ".parquet"]) >= 5:
+        # the parts the workers finished are kept, in order: wait for two
+        if tmps and len([p for p in tmps[0].iterdir() if p.suffix == ".parquet"]) >= 2:
             break
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)  # what the terminal does

@@ -18,6 +18,7 @@ import threading
 from collections import deque
 from collections.abc import Callable, Iterable
 
+from ..errors import FootqpError
 from .errors import SweepError
 
 __all__ = ["CONNECT_TIMEOUT_S", "available_cores", "check_scheduler", "check_workers",
@@ -134,6 +135,15 @@ def run_distributed(client, task: Callable, params, items: Iterable, emit: Calla
         while window:
             t, f = window.popleft()
             emit(t, f.result())
+    except KeyboardInterrupt:
+        # keep what the workers have already finished, in order, then stop
+        while window and window[0][1].status == "finished":
+            t, f = window.popleft()
+            try:
+                emit(t, f.result())
+            except FootqpError:  # a bad row in a finished block: its rows before it are in
+                break
+        raise
     finally:
         if window:
             client.cancel([f for _, f in window])

@@ -119,12 +119,25 @@ class Dataset:
         return os.fspath(self.target) + os.sep
 
     def abort(self, keep_parts: int) -> str | None:
-        """Keep parts ``0..keep_parts-1`` as ``<out>.partial/``; ``None`` if no rows are kept."""
+        """Keep parts ``0..keep_parts-1`` as ``<out>.partial/``; ``None`` if no rows are kept.
+
+        The directory is first moved to a private name, so a task still running on a
+        worker (cancelling does not stop it) cannot add a part after the cleanup: its
+        rename into the old path fails.
+        """
+        work = self.tmp.with_name(self.tmp.name + ".abort")
+        os.replace(self.tmp, work)
+        self.tmp = work
         for p in self.tmp.iterdir():
             m = _PART.match(p.name)
             if m is None or int(m.group(1)) >= keep_parts:
                 p.unlink(missing_ok=True)  # later blocks, temporary files
-        if self.rows == 0 or not any(self.tmp.iterdir()):
+        import pyarrow.parquet as pq
+
+        # the rows kept, counted from the parts themselves (their footers)
+        self.rows = sum(pq.ParquetFile(p).metadata.num_rows for p in self.tmp.iterdir()
+                        if _PART.match(p.name))
+        if self.rows == 0:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return None
         partial = Path(partial_path(self.target))
