@@ -604,3 +604,13 @@ def test_moment_at_its_limit_has_only_one_side():
     y0 = _outputs(PARAMS, case)[0]
     fd = (y0 - _outputs(PARAMS, case.replace(moment=limit - 1e-6))[0]) / 1e-6
     np.testing.assert_allclose(fd, left, rtol=0, atol=1e-6 * np.abs(left).max())
+
+
+@pytest.mark.parametrize("n_points", [2.5, True, "24", 0])
+def test_quadrature_points_must_be_a_positive_integer(n_points):
+    """foot_terms took int(n_points): 2.5 became 2, True 1, '24' 24, silently."""
+    case = footqp.LoadCase(alpha_deg=2.0, metatarsal_model="section")
+    with pytest.raises(ValueError, match="n_points must be a positive integer"):
+        jacobian(PARAMS, case, ["params:bone_modulus_Pa"], n_points=n_points)
+    with pytest.raises(ValueError, match="n_points must be a positive integer"):
+        footqp.solve_many(PARAMS, alpha_deg=2.0, metatarsal_model="section", n_points=n_points)

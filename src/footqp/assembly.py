@@ -321,6 +321,8 @@ def foot_terms(
         An unknown ``metatarsals`` or ``metatarsal_model``, or ``"printed"`` bones
         on a parameter set without them.
     """
+    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
+        raise ValueError(f"n_points must be a positive integer, got {n_points!r}")  # not int()
     memo = _memo(params)
     key = ("foot_terms", metatarsals, metatarsal_model, int(n_points))
     terms = memo.get(key)
