@@ -614,3 +614,17 @@ def test_quadrature_points_must_be_a_positive_integer(n_points):
         jacobian(PARAMS, case, ["params:bone_modulus_Pa"], n_points=n_points)
     with pytest.raises(ValueError, match="n_points must be a positive integer"):
         footqp.solve_many(PARAMS, alpha_deg=2.0, metatarsal_model="section", n_points=n_points)
+
+
+def test_jacobian_lookups_and_directions_are_checked():
+    jac = jacobian(PARAMS, footqp.LoadCase(alpha_deg=1.0), ["beta_deg", "alpha_deg"],
+                   solver=SOLVER)
+    assert jac["R5", "beta_deg"] == jac.matrix[4, 0]
+    with pytest.raises(JacobianError, match="not one of"):
+        jac["R6", "beta_deg"]
+    with pytest.raises(JacobianError, match="not one of"):
+        jac["R5", "heel_load"]
+    for bad in ([np.nan, 0.0], {"beta_deg": np.inf}):
+        with pytest.raises(JacobianError, match="finite"):
+            jac.directional(bad)
+    np.testing.assert_allclose(jac.directional({"alpha_deg": 2.0}), 2.0 * jac.matrix[:, 1])

@@ -254,6 +254,9 @@ class Jacobian:
     def __getitem__(self, key: tuple[str, str]) -> float:
         """``jac["R5", "beta_deg"]``: one entry by names."""
         out, inp = key
+        for name, names in ((out, self.outputs), (inp, self.inputs)):
+            if name not in names:
+                raise JacobianError(f"{name!r} is not one of {list(names)}")
         return float(self.matrix[self.outputs.index(out), self.inputs.index(inp)])
 
     def directional(self, direction) -> np.ndarray:
@@ -274,6 +277,8 @@ class Jacobian:
             if d.size != len(self.inputs):
                 raise JacobianError(f"direction needs {len(self.inputs)} values "
                                     f"({list(self.inputs)}), got {d.size}")
+        if not np.isfinite(d).all():
+            raise JacobianError(f"direction must be finite, got {d.tolist()}")
         if not self.degenerate:
             return self.matrix @ d
         try:
