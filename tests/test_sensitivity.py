@@ -628,3 +628,5 @@ def test_jacobian_lookups_and_directions_are_checked():
         with pytest.raises(JacobianError, match="finite"):
             jac.directional(bad)
     np.testing.assert_allclose(jac.directional({"alpha_deg": 2.0}), 2.0 * jac.matrix[:, 1])
+    with pytest.raises(TypeError, match="params must be FootParameters"):
+        jacobian("salathe1986", footqp.LoadCase(alpha_deg=1.0))

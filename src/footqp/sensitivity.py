@@ -361,6 +361,8 @@ def jacobian(
     """
     from .contact import solve
 
+    if not isinstance(params, FootParameters):
+        raise TypeError(f"params must be FootParameters, got {type(params).__name__}")
     if not isinstance(case, LoadCase):
         raise TypeError(f"case must be a LoadCase, got {type(case).__name__}")
     inputs = _parse(params, case, wrt)
