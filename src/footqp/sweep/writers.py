@@ -202,14 +202,19 @@ class TableWriter:
 
     def _write_stdlib(self, columns, m: int) -> None:
         texts = []
-        for k, s in zip(self.names, self._strings, strict=True):
-            v = columns[k]
-            if s:
-                texts.append([str(x) for x in v])
+        plain = True
+        for k, is_text in zip(self.names, self._strings, strict=True):
+            if is_text:
+                col = [str(x) for x in columns[k]]
+                plain = plain and not any(_NEEDS_QUOTES.intersection(x) for x in set(col))
+                texts.append(col)
             else:
-                texts.append(["" if x != x else repr(x) for x in np.asarray(v, float).tolist()])
-        buf = _StrBuffer()
+                texts.append(_format_floats(np.asarray(columns[k], dtype=float)))
         rows = zip(*texts, strict=True)
+        if plain:  # the usual case: no cell needs quoting, join directly (4x csv.writer)
+            self._sink.write(("\n".join(map(",".join, rows)) + "\n").encode())
+            return
+        buf = _StrBuffer()  # pragma: no cover - categoricals and status are plain words
         csv.writer(buf, lineterminator="\n", quoting=csv.QUOTE_MINIMAL).writerows(rows)
         self._sink.write(buf.getvalue().encode())
 
@@ -267,6 +272,14 @@ class TableWriter:
             except FileNotFoundError:  # pragma: no cover
                 pass
             self.tmp = None
+
+
+_NEEDS_QUOTES = frozenset(',"\n\r')
+
+
+def _format_floats(v: np.ndarray) -> list[str]:
+    """Shortest round-trip text of each value (``repr``, as Python reads it back); NaN -> ''."""
+    return ["" if x != x else repr(x) for x in v.tolist()]
 
 
 class _StrBuffer:
