@@ -132,6 +132,8 @@ def test_delta_includes_supports():
     "value, match",
     [
         ((0.1, 0.0, 0.0, 0.0), "needs 5 values"),
+        ((float("nan"),) * 4, "needs 5 values, one per head, got 4"),  # the count first
+        (list(range(10_000)), "'10000 values': needs 5 values"),
         ((float("nan"), 0.0, 0.0, 0.0, 0.0), r"floor_offset_cm\[1\].*finite"),
         ((0.0, -0.1, 0.0, 0.0, 0.0), "head 2.*>= 0"),
         ((0.1, 0.1, 0.2, 0.1, 0.3), "support under every head"),

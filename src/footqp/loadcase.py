@@ -183,9 +183,11 @@ def check_floor_offsets(value, *, name: str = "floor_offset_cm") -> tuple[float,
     """
     if isinstance(value, (str, bytes)) or np.ndim(value) != 1:
         raise LoadCaseError(name, value, "must be five numbers, one per head (cm)")
+    if np.shape(value)[0] != 5:  # the count first: a long list is not read value by value
+        shown = value if np.shape(value)[0] <= 10 else f"{np.shape(value)[0]} values"
+        raise LoadCaseError(name, shown, f"needs 5 values, one per head, got "
+                            f"{np.shape(value)[0]}")
     vals = tuple(_finite(f"{name}[{j + 1}]", v) for j, v in enumerate(value))
-    if len(vals) != 5:
-        raise LoadCaseError(name, value, f"needs 5 values, one per head, got {len(vals)}")
     if min(vals) < 0:
         j = int(np.argmin(vals))
         raise LoadCaseError(
