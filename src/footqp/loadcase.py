@@ -81,7 +81,10 @@ class LoadCase:
         the model does not represent, and with the heel share prescribed or the
         heel up the floor would simply rise to meet the heads (a uniform offset
         changes nothing).  It is refused; give the offsets relative to the
-        lowest support.  A recess under one head is the other heads raised.
+        lowest support.  A recess under one head is the other heads raised.  A
+        support at least as high as its ray's heel-to-head distance ``x_0j - x_R``
+        is out of the foot's reach: :func:`footqp.assemble` and ``solve_many``
+        refuse it (:func:`footqp.assembly.check_supports`, which needs the foot).
     """
 
     heel_height_cm: float = 0.0
