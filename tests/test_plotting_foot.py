@@ -189,6 +189,18 @@ def test_heel_share_drawn_below_and_in_every_side_view(params):
         assert ratio == pytest.approx(0.3 / sol.R[4], rel=1e-12)
         arrows = [t for ax in fig.axes for t in ax.texts if t.get_gid() == "heel-reaction"]
         assert len(arrows) == 5
+        # the heel's value is written once (it is one heel under five rays), not five times
+        labels = [t.get_text() for ax in fig.axes for t in ax.texts
+                  if t.get_gid() == "heel-label"]
+        assert len(labels) == 5
+        assert [x for x in labels if "0.300" in x] == ["R$_0$ = 0.300 W (whole heel)"]
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        for ax in fig.axes:  # the heel's label does not sit on the band's T_j label
+            heel = [t for t in ax.texts if t.get_gid() == "heel-label"]
+            band = [t for t in ax.texts if t.get_text().startswith("T$_")]
+            if heel and band:
+                assert not heel[0].get_window_extent(r).overlaps(band[0].get_window_extent(r))
         tilt = _by_gid(fig, "floor-tilt")["floor-tilt"][1]
         z, dz = (np.asarray(v, float) for v in tilt.get_data())
         assert (dz[1] - dz[0]) / (z[1] - z[0]) == pytest.approx(math.tan(math.radians(2.0)))

@@ -177,7 +177,9 @@ def _side_view(ax, foot, loads: _Loads, j: int, arc) -> None:
         ax.annotate("", xy=tip, xytext=tail, zorder=6, gid="heel-reaction",
                     arrowprops={"arrowstyle": "-|>", "color": col, "lw": 1.6,
                                 "mutation_scale": 9})
-        ax.text(xr + 0.4, -1.0, f"R$_0$ = {loads.R0:.3f} W", fontsize=6.5, color=col)
+        # one heel under all five rays: its value once, not five loads of R0 each
+        ax.text(xr + 0.4, -2.1, f"R$_0$ = {loads.R0:.3f} W (whole heel)" if j == 0
+                else "R$_0$ (shared)", fontsize=6.5, color=col, va="center", gid="heel-label")
     # aponeurosis band, heel to head
     T = float(loads.T[j])
     slack = (j + 1) in loads.slack or T < 0
