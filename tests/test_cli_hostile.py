@@ -277,3 +277,13 @@ def test_no_writer_renames_over_a_device(capsys, tmp_path, argv):
     assert_refused(code, err, "is a device or FIFO")
     assert stat.S_ISCHR(os.stat(node).st_mode)
     assert sorted(p.name for p in tmp_path.iterdir()) == [node.name]
+
+
+def test_params_show_escapes_control_characters(capsys, tmp_path):
+    """Notes (or a joint name) from a file must not reach the terminal as escape codes."""
+    path = tmp_path / "p.toml"
+    path.write_text(parameters_to_toml(PARAMS.replace(notes="clear\x1b[2J me\x07")))
+    code, out, err = run(capsys, "params", "show", str(path))
+    assert code == 0, err
+    assert "\x1b" not in out and "\x07" not in out
+    assert "clear\\x1b[2J me\\x07" in out

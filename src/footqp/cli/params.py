@@ -119,5 +119,13 @@ def _cmd_params_show(args: argparse.Namespace) -> int:
                  "joint_alpha_deg_per_WL):")
     lines += _wrap(", ".join(params.joint_names), "  ", "  ")
     lines.append("INFERRED: not printed in the paper; the value reproduces Table 1.")
-    print("\n".join(line.rstrip() for line in lines))
+    print("\n".join(_printable(line.rstrip()) for line in lines))
     return EXIT_OK
+
+
+def _printable(line: str) -> str:
+    """Control characters of a file's text shown escaped: a parameter file's notes or joint
+    names must not send terminal escape sequences (clear the screen, retitle the window)."""
+    if line.isprintable():
+        return line
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
