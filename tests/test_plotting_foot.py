@@ -306,3 +306,37 @@ def test_side_view_labels_stay_inside_their_panels(case24):
             ext = t.get_window_extent(renderer)
             assert box.x0 - 1 <= ext.x0 and ext.x1 <= box.x1 + 1, t.get_text()
             assert box.y0 - 1 <= ext.y0 and ext.y1 <= box.y1 + 1, t.get_text()
+
+
+def test_head_numbers_do_not_sit_on_another_heads_disc(params):
+    """Case 19 (exact kinematics): head 5's large disc once covered the '4' of head 4."""
+    import matplotlib.pyplot as plt
+
+    sol = footqp.solve(params, paper_case(19).replace(kinematics="exact"))
+    fig = foot_figure(sol, compare_bilateral=True)
+    try:
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        for ax in fig.axes:
+            numbers = {t.get_gid(): t for t in ax.texts
+                       if (t.get_gid() or "").startswith("head-label:")}
+            if not numbers:
+                continue
+            assert len(numbers) == 5
+            for gid, t in numbers.items():
+                assert t.get_text().startswith(gid.split(":")[1] + ": ")
+            discs = {p.get_gid().split(":")[1]: p for p in ax.patches
+                     if isinstance(p, Circle) and "head" in (p.get_gid() or "")}
+            for gid, t in numbers.items():
+                box = t.get_window_extent(r)
+                for name, disc in discs.items():
+                    if name == "head" + gid.split(":")[1]:
+                        continue
+                    cx, cy = ax.transData.transform(disc.center)
+                    rad = abs(ax.transData.transform((disc.center[0] + disc.radius, 0))[0]
+                              - ax.transData.transform((disc.center[0], 0))[0])
+                    nearest_x = min(max(cx, box.x0), box.x1)
+                    nearest_y = min(max(cy, box.y0), box.y1)
+                    assert math.hypot(nearest_x - cx, nearest_y - cy) > rad, (gid, name)
+    finally:
+        plt.close(fig)

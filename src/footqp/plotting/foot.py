@@ -249,7 +249,7 @@ def _bottom_view(ax, foot, loads: _Loads) -> int:
     r_scale = _DISC_RADIUS_HALF_W_CM / math.sqrt(0.5)
     discs = 0
 
-    def disc(x, z, value, gid_part, lifted_mm=None, heel=False):
+    def disc(x, z, value, gid_part, lifted_mm=None, heel=False, name=""):
         nonlocal discs
         if lifted_mm is not None or value == 0:
             kind = "lifted" if lifted_mm is not None else "unloaded"
@@ -270,17 +270,16 @@ def _bottom_view(ax, foot, loads: _Loads) -> int:
         if heel:
             ax.text(x, z + r + 0.5, text, fontsize=6.5, va="top", ha="center",
                     color=_PULL if value < 0 else "k", zorder=5)
-        else:  # right of the disc, whatever its size
-            ax.text(x + r + 0.35, z, text, fontsize=6.5, va="center", ha="left",
-                    color=_PULL if value < 0 else "k", zorder=5)
+        else:  # right of the disc, whatever its size, with the head's number (a number left
+            # of a small disc sat on its big neighbour's disc)
+            ax.text(x + r + 0.35, z, f"{name}: {text}", fontsize=6.5, va="center", ha="left",
+                    color=_PULL if value < 0 else "k", zorder=5, gid=f"head-label:{name}")
 
     for j in range(N_RAYS):
         lifted_mm = (10 * float(loads.gap_cm[j])
                      if loads.gap_cm is not None and (j + 1) in loads.lifted else None)
-        disc(xs[j], zs[j], float(loads.R[j]), f"head{j + 1}", lifted_mm)
-        r = r_scale * math.sqrt(abs(float(loads.R[j])))
-        ax.text(xs[j] - max(r, 0.45) - 0.25, zs[j], str(j + 1), fontsize=7, ha="right",
-                va="center", color="0.3")
+        disc(xs[j], zs[j], float(loads.R[j]), f"head{j + 1}", lifted_mm, name=str(j + 1))
+
     if foot.heel_down:
         disc(xr, zh, float(loads.R0), "heel", heel=True)
         ax.text(xr, zh - 2.0, "heel", fontsize=7, ha="center", va="top", color="0.3")
