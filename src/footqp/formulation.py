@@ -39,6 +39,7 @@ complementary to the heel's gap.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -157,6 +158,15 @@ _FORCE_ROW = np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
 _FORCE_ROW.setflags(write=False)
 _Z_FORCE = null_basis(_FORCE_ROW)
 _Z_FORCE.setflags(write=False)
+#: Constant read-only data of :func:`contact_qp` (shared by every problem it builds).
+_FORCE_ROWS = _FORCE_ROW[None, :]
+_ONE = np.ones(1)
+_NO_ROWS = np.zeros((0, 2 * N_RAYS))
+_NONE = np.zeros(0)
+_ZEROS = np.zeros(2 * N_RAYS)
+for _a in (_ONE, _NO_ROWS, _NONE, _ZEROS):
+    _a.setflags(write=False)
+del _a
 
 
 def determinate(P: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -169,18 +179,12 @@ def determinate(P: np.ndarray, a: np.ndarray) -> np.ndarray:
     """
     P = np.asarray(P, dtype=float)
     a = np.asarray(a, dtype=float)
-    Z = _Z_FORCE if np.array_equal(a, _FORCE_ROW) else null_basis(a)
+    if a is _FORCE_ROW or np.array_equal(a, _FORCE_ROW):
+        Z = _Z_FORCE
+    else:
+        Z = null_basis(a)
     if P.ndim == 2:  # one Hessian (footqp.solve, PreparedFoot): numpy's Cholesky
-        scale = float(np.diag(P).max())
-        if not scale > 0:
-            return False
-        R = Z.T @ P @ Z
-        R.flat[:: R.shape[0] + 1] -= DETERMINACY_THRESHOLD * scale
-        try:
-            np.linalg.cholesky(R)
-        except np.linalg.LinAlgError:
-            return False
-        return True
+        return _reduced_positive_definite(P, Z)
     # a batch: one compiled pass, the same test row by row
     from .solvers._certificate_kernel import reduced_positive_definite
 
@@ -191,6 +195,20 @@ def determinate(P: np.ndarray, a: np.ndarray) -> np.ndarray:
     return ok & (scale > 0)
 
 
+def _reduced_positive_definite(P: np.ndarray, Z: np.ndarray) -> bool:
+    """The rule of :func:`determinate` for one Hessian and a null basis ``Z``."""
+    scale = float(P.diagonal().max())
+    if not scale > 0:
+        return False
+    R = Z.T @ P @ Z
+    R.flat[:: R.shape[0] + 1] -= DETERMINACY_THRESHOLD * scale
+    try:
+        np.linalg.cholesky(R)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 def check_determinate(foot: AssembledFoot) -> None:
     """Raise :class:`IndeterminateError` if the contact forces are not determined.
 
@@ -199,14 +217,26 @@ def check_determinate(foot: AssembledFoot) -> None:
     energy must be strictly convex on the equality's null space, by the rule of
     :func:`determinate` (the one every path applies).
     """
+    _check_determinate(foot, None)
+
+
+def _check_determinate(foot: AssembledFoot, row: np.ndarray | None) -> None:
+    """:func:`check_determinate` with the equality row already built (``None``: build it).
+
+    The heel-share row is the constant ``[1 1 1 1 1 0 0 0 0 0]``: its null basis is
+    built once (``_Z_FORCE``), so one case costs two products and one Cholesky.
+    """
     c = foot.compliance
-    if not any(np.any(getattr(c, m)) for m in "ABCD"):
+    if not (c.A.any() or c.B.any() or c.C.any() or c.D.any()):
         raise IndeterminateError(
             "rigid metatarsals with rigid joints (alpha = 0): the load distribution "
             "among the heads is undetermined (any R on the floor plane balances the "
             "load); make the metatarsals flexible or give alpha > 0"
         )
-    if not determinate(foot.hessian, equality_row(foot)):
+    if row is None:
+        row = equality_row(foot)
+    Z = _Z_FORCE if row is _FORCE_ROW else null_basis(row)
+    if not _reduced_positive_definite(np.asarray(foot.hessian, dtype=float), Z):
         raise IndeterminateError(_INDETERMINATE)
 
 
@@ -215,7 +245,7 @@ def equality_row(foot: AssembledFoot) -> np.ndarray:
     ``[1 1 1 1 1 0 0 0 0 0]``."""
     if foot.case.prescribes_moment:
         return np.concatenate([foot.arm - foot.heel_arm, np.zeros(N_RAYS)])
-    return np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
+    return _FORCE_ROW
 
 
 def contact_qp(foot: AssembledFoot, *, check: bool = True) -> QuadraticProgram:
@@ -234,22 +264,30 @@ def contact_qp(foot: AssembledFoot, *, check: bool = True) -> QuadraticProgram:
     IndeterminateError
         See :func:`check_determinate` (when ``check``).
     """
-    n = N_RAYS
-    ones = np.concatenate([np.ones(n), np.zeros(n)])
-    if foot.case.prescribes_moment:
-        A, b = moment_equality(foot.arm, foot.heel_arm, np.array([foot.case.moment]))
-        G = ones[None, :]
-        h = np.array([1.0])
+    case = foot.case
+    if case.prescribes_moment:
+        A, b = moment_equality(foot.arm, foot.heel_arm, np.array([case.moment]))
+        row = A[0]
+        G, h = _FORCE_ROWS, _ONE
     else:
-        A = ones[None, :]
-        b = np.array([1.0 - (foot.case.heel_load or 0.0)])
-        G = np.zeros((0, 2 * n))
-        h = np.zeros(0)
-    qp = QuadraticProgram(
-        P=foot.hessian, q=foot.linear, A=A, b=b, G=G, h=h, lb=np.zeros(2 * n), names=_NAMES
-    )
+        A, row = _FORCE_ROWS, _FORCE_ROW
+        b = np.array([1.0 - (case.heel_load or 0.0)])
+        G, h = _NO_ROWS, _NONE
+    P, q = foot.hessian, foot.linear
+    # assemble built P and q (float, read-only, (10, 10) and (10,)) and validated every
+    # input, so the QP holds them as they are; only a non-finite value (an overflow)
+    # goes through the public constructor, for its error
+    if (P.dtype == float and q.dtype == float and not P.flags.writeable
+            and not q.flags.writeable and P.shape == (2 * N_RAYS, 2 * N_RAYS)
+            and q.shape == (2 * N_RAYS,) and math.isfinite(P.sum() + q.sum() + b.sum())):
+        A.setflags(write=False)
+        b.setflags(write=False)
+        qp = QuadraticProgram._trusted(P, q, A, b, G, h, _ZEROS, _NAMES)
+    else:
+        qp = QuadraticProgram(P=P, q=q, A=A, b=b, G=G, h=h, lb=np.zeros(2 * N_RAYS),
+                              names=_NAMES)
     if check:
-        check_determinate(foot)
+        _check_determinate(foot, row)
     return qp
 
 

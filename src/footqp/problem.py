@@ -95,6 +95,18 @@ class QuadraticProgram:
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ProblemDataError(f"{self._label}QP data {name} is not finite")
 
+    @classmethod
+    def _trusted(cls, P, q, A, b, G, h, lb, names=(), name="") -> QuadraticProgram:
+        """Internal constructor for data already validated by its builder.
+
+        The arrays must be float, finite, read-only and of consistent shapes (e.g.
+        :func:`footqp.formulation.contact_qp`, from an assembled foot); they are held
+        as given, without the copies and checks of the public constructor.
+        """
+        qp = object.__new__(cls)
+        qp.__dict__.update(P=P, q=q, A=A, b=b, G=G, h=h, lb=lb, names=names, name=name)
+        return qp
+
     @property
     def _label(self) -> str:
         return f"problem {self.name!r}: " if self.name else ""

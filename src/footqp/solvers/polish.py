@@ -49,6 +49,16 @@ def detect_active_set(
 def polish(qp: QuadraticProgram, result: SolverResult):
     """``(x, y, z, w, active_set, iterations)``: exact KKT point from an approximate answer."""
     guess = detect_active_set(qp, result)
+    info = result.info
+    if info.get("method") == "active-set" and result.solver == "active-set":
+        # The active-set backend's answer is already the exact KKT point of its final
+        # set, whose signs it verified: re-solving that same set would repeat the same
+        # solve and the same checks and return these very arrays.  Only when the
+        # detected set is that set (a rounding-level weakly active pair can differ) is
+        # the answer taken as it is.
+        bounds, ineq = info["active_set"]
+        if (guess[0] == bounds).all() and (guess[1] == ineq).all():
+            return result.x, result.y, result.z, result.w, (bounds, ineq), 1
     x, y, z, w, active, it, _ = solve_active_set(qp, guess)
     return x, y, z, w, active, it
 
