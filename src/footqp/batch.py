@@ -21,6 +21,7 @@ import numpy as np
 
 from .assembly import (
     _memo,
+    _ray_scale,
     case_hessians,
     check_supports,
     contact_linear,
@@ -31,12 +32,19 @@ from .assembly import (
 )
 from .compliance import DEFAULT_QUADRATURE_POINTS, joint_alphas
 from .errors import IndeterminateError, LoadCaseError, SolverError
+from .formulation import (
+    _FORCE_ROW,
+    _Z_FORCE,
+    DETERMINACY_THRESHOLD,
+    determinate,
+    moment_equality,
+    null_basis,
+)
 from .formulation import _INDETERMINATE as INDETERMINATE_MESSAGE
-from .formulation import determinate, moment_equality
 from .loadcase import KINEMATICS, METATARSAL_MODELS, METATARSALS
 from .parameters import N_RAYS, FootParameters
 from .problem import EXACT_TOLERANCE, check_tolerance
-from .solvers.batch import BatchKKT, SharedKKT, solve_batch
+from .solvers.batch import BatchKKT, SharedKKT, solve_batch, solve_family
 
 __all__ = ["BatchSolution", "iter_solve_many", "solve_many"]
 
@@ -180,6 +188,11 @@ def _check_determinate(hessians, a, which, offset: int) -> None:
     if not ok.all():
         i = int(np.argmin(ok))
         raise IndeterminateError(f"row {offset + i}: {INDETERMINATE_MESSAGE}")
+
+
+def _null_basis(a) -> np.ndarray:
+    """The null-space basis :func:`footqp.formulation.determinate` uses for row ``a``."""
+    return _Z_FORCE if np.array_equal(a, _FORCE_ROW) else null_basis(a)
 
 
 def _numbers(name: str, value) -> np.ndarray:
@@ -421,6 +434,16 @@ def iter_solve_many(
             _check_determinate(hessian(first), A[0], which, start)
             res = _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh,
                                  shared_cache)
+            hess = None
+        elif a.ndim == 1 and kinematics == "paper" and jac_inputs is None:
+            # a Hessian per row, never stacked: assembled (case_hessians' arithmetic),
+            # checked (formulation.determinate's rule) and solved row by row, compiled
+            res, bad_row = solve_family(
+                terms.units_sum[100:], terms.bone_flat[100:], terms.inv_stiffness_diag,
+                np.deg2rad(a), _ray_scale(np.cos(theta)), _null_basis(A[0]),
+                DETERMINACY_THRESHOLD, q, A, b, G, hh)
+            if res is None:
+                raise IndeterminateError(f"row {start + bad_row}: {INDETERMINATE_MESSAGE}")
             hess = None
         else:
             hess = hessian(slice(None))

@@ -32,7 +32,9 @@ except ImportError as exc:  # pragma: no cover - numba is a core dependency
         "footqp's batched solver needs numba (pip install numba, or reinstall footqp)"
     ) from exc
 
-__all__ = ["DONE", "NEED_MAP", "SINGULAR", "UNSETTLED", "active_set_rows"]
+from ._certificate_kernel import reduced_pd_sparse
+
+__all__ = ["DONE", "NEED_MAP", "SINGULAR", "UNSETTLED", "active_set_rows", "family_rows"]
 
 #: row status codes
 DONE, UNSETTLED, SINGULAR, NEED_MAP = 0, 1, 2, 3
@@ -218,3 +220,169 @@ def active_set_rows(P, A, G, q, b, h, tol, rows, bounds, ineq, use_maps, maps, s
             if not changed:
                 status[k] = DONE
                 break
+
+
+@numba.njit(cache=True, nogil=True)
+def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, tol, max_iter,
+                x, y, z, w, g, clipped, bounds, ineq, iterations, status):  # pragma: no cover
+    """Rows of a Hessian family, each row its own ``P``, built, checked, solved in one pass.
+
+    ``P_k = (alpha_k U + B) * (p_k p_k') + D`` (elementwise; ``U``, ``B`` flat
+    ``(n * n,)``, ``D`` ``(n, n)``, ``p`` ``(N, n)``): the arithmetic of
+    :func:`footqp.assembly.case_hessians` under ``"paper"`` kinematics, operation
+    for operation, so ``P_k`` is the single path's Hessian to the last bit.  Per
+    row, first the determinacy rule of :func:`footqp.formulation.determinate`
+    (``Z' P_k Z - threshold * max_i P_k,ii`` positive definite, the Cholesky of
+    :func:`._certificate_kernel.reduced_pd_one` skipping ``Z``'s exact zeros, and
+    ``max_i P_k,ii > 0``): the index of the first row that fails is returned (rows
+    after it are not solved), -1 if none.  Then the active-set iteration of
+    :func:`active_set_rows` (shared ``A``, ``G``), the masked KKT system solved on
+    its free rows only (the masked rows are identity rows with a zero right-hand
+    side: the same elimination, skipped), and the returned point prepared as
+    :func:`footqp.solvers.batch.solve_batch` prepares it for the certificate:
+    ``x``, ``z`` clipped at 0 (``clipped`` the clipped part), ``g = P_k x + q``,
+    ``w`` the bound multipliers.  ``status`` as in :func:`active_set_rows` (no
+    :data:`NEED_MAP`); the caller certifies every row.
+    """
+    N, n = q.shape
+    me = b.shape[1]
+    mi = h.shape[1]
+    s = n + me + mi
+    mz = Z.shape[1]
+    P = np.empty((n, n))
+    T = np.empty((n, mz))
+    R = np.empty((mz, mz))
+    nz = np.zeros((mz, n), np.int64)  # the non-zero rows of each column of Z
+    count = np.zeros(mz, np.int64)
+    for c in range(mz):
+        for j in range(n):
+            if Z[j, c] != 0.0:
+                nz[c, count[c]] = j
+                count[c] += 1
+    Kf = np.zeros((s, s))  # the unmasked KKT matrix of the row
+    for i in range(n):
+        for j in range(me):
+            Kf[i, n + j] = A[j, i]
+            Kf[n + j, i] = A[j, i]
+        for j in range(mi):
+            Kf[i, n + me + j] = G[j, i]
+            Kf[n + me + j, i] = G[j, i]
+    K = np.empty((s, s))
+    rhs = np.empty(s)
+    sol = np.empty(s)
+    grad = np.empty(n)
+    idx = np.empty(s, np.int64)
+    for k in range(N):
+        a = alpha[k]
+        for i in range(n):
+            pi = p[k, i]
+            for j in range(n):
+                P[i, j] = (a * U[i * n + j] + B[i * n + j]) * (pi * p[k, j]) + D[i, j]
+                Kf[i, j] = P[i, j]
+        scale = P[0, 0]
+        for i in range(1, n):
+            scale = max(scale, P[i, i])
+        shift = threshold * scale if scale > 0 else 0.0
+        if not reduced_pd_sparse(P, Z, nz, count, shift, T, R) or not scale > 0:
+            return k
+        t = tol[k]
+        status[k] = UNSETTLED
+        for _ in range(max_iter):
+            f = 0  # the free rows: inactive bounds, equalities, active inequalities
+            for i in range(n):
+                if not bounds[k, i]:
+                    idx[f] = i
+                    rhs[f] = -q[k, i]
+                    f += 1
+            for i in range(me):
+                idx[f] = n + i
+                rhs[f] = b[k, i]
+                f += 1
+            for i in range(mi):
+                if ineq[k, i]:
+                    idx[f] = n + me + i
+                    rhs[f] = h[k, i]
+                    f += 1
+            for r in range(f):
+                for c in range(f):
+                    K[r, c] = Kf[idx[r], idx[c]]
+            iterations[k] += 1
+            if not _lu_solve(K, rhs, f):
+                status[k] = SINGULAR
+                break
+            for i in range(s):
+                sol[i] = 0.0
+            for r in range(f):
+                sol[idx[r]] = rhs[r]
+            for j in range(n):  # q + P sol + A'y + G'z, summed in that order
+                grad[j] = q[k, j]
+            for i in range(n):
+                si = sol[i]
+                for j in range(n):
+                    grad[j] += P[j, i] * si
+            for i in range(me):
+                si = sol[n + i]
+                for j in range(n):
+                    grad[j] += A[i, j] * si
+            for i in range(mi):
+                si = sol[n + me + i]
+                for j in range(n):
+                    grad[j] += G[i, j] * si
+            finite = True
+            for i in range(s):
+                if not np.isfinite(sol[i]):
+                    finite = False
+            if not finite:
+                status[k] = SINGULAR
+                break
+            for i in range(n):
+                x[k, i] = sol[i]
+            for i in range(me):
+                y[k, i] = sol[n + i]
+            for i in range(mi):
+                z[k, i] = sol[n + me + i]
+            changed = False
+            for i in range(n):
+                nb = grad[i] > t if bounds[k, i] else sol[i] < -t
+                if nb != bounds[k, i]:
+                    bounds[k, i] = nb
+                    changed = True
+            for i in range(mi):
+                if ineq[k, i]:
+                    ni = sol[n + me + i] > t
+                else:
+                    acc = h[k, i]
+                    for j in range(n):
+                        acc -= G[i, j] * sol[j]
+                    ni = acc < -t
+                if ni != ineq[k, i]:
+                    ineq[k, i] = ni
+                    changed = True
+            if not changed:
+                status[k] = DONE
+                break
+        # the returned point, as solve_batch hands it to the certificate
+        c = 0.0
+        for i in range(n):
+            c = max(c, -x[k, i])
+            x[k, i] = max(x[k, i], 0.0)
+        clipped[k] = c
+        for i in range(mi):
+            z[k, i] = max(z[k, i], 0.0)
+        for j in range(n):
+            grad[j] = 0.0
+        for i in range(n):
+            xi = x[k, i]
+            for j in range(n):
+                grad[j] += P[j, i] * xi
+        for j in range(n):
+            g[k, j] = grad[j] + q[k, j]
+            ya = 0.0
+            for i in range(me):
+                ya += A[i, j] * y[k, i]
+            zg = 0.0
+            for i in range(mi):
+                zg += G[i, j] * z[k, i]
+            gr = (g[k, j] + ya) + zg
+            w[k, j] = max(gr, 0.0) if bounds[k, j] else 0.0
+    return -1

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["certificate_rows", "reduced_positive_definite"]
+__all__ = ["certificate_rows", "reduced_pd_one", "reduced_pd_sparse", "reduced_positive_definite"]
 
 _TINY = 2.2250738585072014e-308
 
@@ -80,6 +80,45 @@ def certificate_rows(A, G, b, h, q, x, y, z, w, g, clipped, out,
         out[k] = r if r == r else np.inf
 
 
+@numba.njit(cache=True, nogil=True)
+def reduced_pd_one(P, Z, shift, T, R):  # pragma: no cover
+    """Whether ``Z' P Z - shift I`` is positive definite (Cholesky), for one ``(n, n)``
+    ``P``; ``T`` ``(n, m)`` and ``R`` ``(m, m)`` are work arrays.  The one row test of
+    :func:`reduced_positive_definite` (and of the fused batch kernel)."""
+    n = P.shape[0]
+    m = Z.shape[1]
+    # T = P Z and R = Z'T (lower triangle), each entry summed over j (i) in order; the
+    # loops run the independent entries side by side (same sums, not one long chain)
+    for i in range(n):
+        for c in range(m):
+            T[i, c] = 0.0
+        for j in range(n):
+            pij = P[i, j]
+            for c in range(m):
+                T[i, c] += pij * Z[j, c]
+    for r in range(m):
+        for c in range(r + 1):
+            R[r, c] = 0.0
+        for i in range(n):
+            zir = Z[i, r]
+            for c in range(r + 1):
+                R[r, c] += zir * T[i, c]
+    for j in range(m):
+        d = R[j, j] - shift
+        for p in range(j):
+            d -= R[j, p] * R[j, p]
+        if not d > 0.0:
+            return False
+        d = np.sqrt(d)
+        R[j, j] = d
+        for i in range(j + 1, m):
+            s = R[i, j]
+            for p in range(j):
+                s -= R[i, p] * R[j, p]
+            R[i, j] = s / d
+    return True
+
+
 @numba.njit(cache=True)
 def reduced_positive_definite(P, Z, shift, out):  # pragma: no cover
     """``out[k]``: whether ``Z' P[k] Z - shift[k] I`` is positive definite (Cholesky)."""
@@ -88,31 +127,42 @@ def reduced_positive_definite(P, Z, shift, out):  # pragma: no cover
     T = np.empty((n, m))
     R = np.empty((m, m))
     for k in range(N):
-        for i in range(n):
-            for c in range(m):
-                acc = 0.0
-                for j in range(n):
-                    acc += P[k, i, j] * Z[j, c]
-                T[i, c] = acc
-        for r in range(m):
-            for c in range(r + 1):
-                acc = 0.0
-                for i in range(n):
-                    acc += Z[i, r] * T[i, c]
-                R[r, c] = acc
-        ok = True
-        for j in range(m):
-            d = R[j, j] - shift[k]
+        out[k] = reduced_pd_one(P[k], Z, shift[k], T, R)
+
+
+@numba.njit(cache=True, nogil=True)
+def reduced_pd_sparse(P, Z, nz, count, shift, T, R):  # pragma: no cover
+    """:func:`reduced_pd_one` skipping the exact zeros of ``Z`` (``nz[c, :count[c]]``:
+    the rows of column ``c`` that are not 0, increasing).  The same sums in the same
+    order without their ``0 * value`` terms, so the same verdict for a finite ``P``
+    (the force row's basis is 25 non-zeros of 90)."""
+    n = P.shape[0]
+    m = Z.shape[1]
+    for i in range(n):
+        for c in range(m):
+            acc = 0.0
+            for e in range(count[c]):
+                j = nz[c, e]
+                acc += P[i, j] * Z[j, c]
+            T[i, c] = acc
+    for r in range(m):
+        for c in range(r + 1):
+            acc = 0.0
+            for e in range(count[r]):
+                i = nz[r, e]
+                acc += Z[i, r] * T[i, c]
+            R[r, c] = acc
+    for j in range(m):
+        d = R[j, j] - shift
+        for p in range(j):
+            d -= R[j, p] * R[j, p]
+        if not d > 0.0:
+            return False
+        d = np.sqrt(d)
+        R[j, j] = d
+        for i in range(j + 1, m):
+            s = R[i, j]
             for p in range(j):
-                d -= R[j, p] * R[j, p]
-            if not d > 0.0:
-                ok = False
-                break
-            d = np.sqrt(d)
-            R[j, j] = d
-            for i in range(j + 1, m):
-                s = R[i, j]
-                for p in range(j):
-                    s -= R[i, p] * R[j, p]
-                R[i, j] = s / d
-        out[k] = ok
+                s -= R[i, p] * R[j, p]
+            R[i, j] = s / d
+    return True

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._batch_kernel import NEED_MAP, SINGULAR, UNSETTLED, active_set_rows
+from ._batch_kernel import NEED_MAP, SINGULAR, UNSETTLED, active_set_rows, family_rows
 
-__all__ = ["BatchKKT", "SharedKKT", "kkt_residual_max", "solve_batch"]
+__all__ = ["BatchKKT", "SharedKKT", "kkt_residual_max", "solve_batch", "solve_family"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,6 +241,86 @@ def solve_batch(
     w = np.where(bounds, np.maximum(grad, 0.0), 0.0)
     residual = kkt_residual_max(A, G, b, h, x, z, w, grad, y=y, q=q, clipped=clipped, g=g)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback)
+
+
+def family_hessians(U, B, D, alpha, p) -> np.ndarray:
+    """``P_k = (alpha_k U + B) * (p_k p_k') + D``, stacked ``(N, n, n)`` (numpy): the
+    Hessians of :func:`solve_family`'s rows, the same operations in the same order."""
+    n = D.shape[0]
+    G = np.asarray(alpha, float)[:, None] * U
+    G += B
+    p = np.asarray(p, float)
+    H = G.reshape(-1, n, n) * (p[:, :, None] * p[:, None, :])
+    H += D
+    return H
+
+
+def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: int = 30):
+    """Solve ``N`` QPs whose Hessians are one family, assembled, checked and solved in
+    one compiled pass (no ``(N, n, n)`` stack): ``P_k = (alpha_k U + B) * (p_k p_k') + D``.
+
+    ``U``, ``B`` flat ``(n * n,)``, ``D`` ``(n, n)``, ``alpha`` ``(N,)``, ``p``
+    ``(N, n)``; ``A``, ``G`` shared; ``q, b, h`` as :func:`solve_batch`.  Before a
+    row is solved its Hessian must pass the determinacy rule (``Z' P_k Z -
+    threshold * max_i P_k,ii`` positive definite, ``Z`` a basis of the equalities'
+    null space: :func:`footqp.formulation.determinate`).
+
+    Returns
+    -------
+    (BatchKKT or None, int)
+        The certified solutions and -1, or ``None`` and the first row whose Hessian
+        fails the rule.
+    """
+    q = np.require(q, float, ["C", "W"])
+    N, n = q.shape
+    b = np.require(np.asarray(b, float).reshape(N, -1), float, ["C", "W"])
+    h = np.require(np.asarray(h, float).reshape(N, -1), float, ["C", "W"])
+    me, mi = b.shape[1], h.shape[1]
+    A = np.ascontiguousarray(np.asarray(A, float).reshape(me, n))
+    G = np.ascontiguousarray(np.asarray(G, float).reshape(mi, n))
+    U, B, D = (np.ascontiguousarray(M, dtype=float) for M in (U, B, D))
+    alpha = np.ascontiguousarray(alpha, dtype=float)
+    p = np.ascontiguousarray(p, dtype=float)
+    Z = np.ascontiguousarray(Z, dtype=float)
+    # sign tolerance per QP, as solve_batch's
+    tol = np.require(1e-13 * np.maximum(
+        1.0, np.abs(np.concatenate([q, b, h], axis=1)).max(axis=1, initial=0.0)),
+        float, ["C", "W"])
+    x, g, w = np.zeros((N, n)), np.empty((N, n)), np.empty((N, n))
+    y, z = np.zeros((N, me)), np.zeros((N, mi))
+    clipped = np.empty(N)
+    bounds, ineq = np.zeros((N, n), bool), np.zeros((N, mi), bool)
+    iterations = np.zeros(N, np.int32)
+    status = np.zeros(N, np.int8)
+    bad = family_rows(U, B, D, alpha, p, Z, float(threshold), A, G, q, b, h, tol,
+                      int(max_iter), x, y, z, w, g, clipped, bounds, ineq, iterations, status)
+    if bad >= 0:
+        return None, int(bad)
+    fallback = np.zeros(N, bool)
+    pending = np.flatnonzero((status == UNSETTLED) | (status == SINGULAR))
+    if pending.size:  # the single-QP method, then the point prepared as solve_batch does
+        from ..problem import QuadraticProgram
+        from .active_set import solve_active_set
+
+        Pk = family_hessians(U, B, D, alpha[pending], p[pending])
+        for j, k in enumerate(pending):
+            qp = QuadraticProgram(P=Pk[j], q=q[k], A=A, b=b[k], G=G, h=h[k], lb=np.zeros(n))
+            xk, yk, zk, _, (bk, ik), it, _ = solve_active_set(qp, (bounds[k], ineq[k]))
+            x[k], y[k], z[k], bounds[k], ineq[k] = xk, yk, zk, bk, ik
+            iterations[k] += it
+            fallback[k] = True
+        xs = x[pending]
+        clipped[pending] = np.maximum(-xs.min(axis=1, initial=0.0), 0.0)
+        x[pending] = xs = np.maximum(xs, 0.0)
+        z[pending] = zs = np.maximum(z[pending], 0.0)
+        gs = _matvec(Pk, xs) + q[pending]
+        grad = gs + y[pending] @ A
+        if mi:
+            grad += zs @ G
+        g[pending] = gs
+        w[pending] = np.where(bounds[pending], np.maximum(grad, 0.0), 0.0)
+    residual = kkt_residual_max(A, G, b, h, x, z, w, None, y=y, q=q, clipped=clipped, g=g)
+    return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback), -1
 
 
 def _matvec(M, v):
