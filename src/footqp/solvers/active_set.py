@@ -46,9 +46,10 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     can certify it.  An inconsistent system raises ``numpy.linalg.LinAlgError``.
     """
     n, me = qp.n, qp.m_eq
-    keep = np.concatenate([~bounds, np.ones(me, bool), ineq])
-    K = np.where(keep[:, None] & keep[None, :], qp.kkt_matrix, 0.0)
-    K[~keep, ~keep] = 1.0
+    keep = np.concatenate((~bounds, _TRUE[:me] if me <= 8 else np.ones(me, bool), ineq))
+    drop = ~keep
+    K = np.where(keep[:, None] & keep, qp.kkt_matrix, 0.0)
+    K[drop, drop] = 1.0
     rhs = np.where(keep, qp.shifted_rhs, 0.0)
     try:
         sol = np.linalg.solve(K, rhs)
@@ -63,7 +64,7 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     x = qp.lb + sol[:n]
     y = sol[n : n + me]
     z = sol[n + me :]
-    w = np.where(bounds, qp.kkt_matrix[:n] @ sol + qp.P @ qp.lb + qp.q, 0.0)
+    w = np.where(bounds, qp.kkt_matrix[:n] @ sol + _P_lb(qp) + qp.q, 0.0)
     if singular:
         td = _tolerances(qp, x, y, z, w)[1]
         if (w < -td).any() or (z < -td).any():
@@ -71,6 +72,18 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
             if better is not None:
                 y, z, w = better
     return x, y, z, w
+
+
+_TRUE = np.ones(8, bool)
+_TRUE.setflags(write=False)
+
+
+def _P_lb(qp: QuadraticProgram) -> np.ndarray:
+    """``P lb``, memoized per problem (the problem is immutable)."""
+    v = qp.memo.get("P_lb")
+    if v is None:
+        v = qp.memo["P_lb"] = qp.P @ qp.lb
+    return v
 
 
 def sign_feasible_multipliers(qp: QuadraticProgram, x: np.ndarray, bounds: np.ndarray,
@@ -111,14 +124,14 @@ def _tolerances(qp: QuadraticProgram, x, y, z, w) -> tuple[float, float]:
     """Sign tolerances ``(primal, dual)`` of an iterate: ``1e-13`` times the
     certificate's scales (:class:`footqp.problem.KKTResiduals`), so the decisions
     do not change when ``P`` and ``q`` (or ``b, h, lb``) are rescaled."""
-    tiny = np.finfo(float).tiny
-    sp = max(qp.primal_data_scale, float(np.abs(x).max(initial=0.0)), tiny)
-    sd = max(float(np.abs(qp.P @ x + qp.q).max(initial=0.0)),
-             float(np.abs(qp.q).max(initial=0.0)),
-             float(np.abs(qp.A.T @ y).max(initial=0.0)),
-             float(np.abs(qp.G.T @ z).max(initial=0.0)),
-             float(np.abs(w).max(initial=0.0)), tiny)
+    # one reduction per scale (a max over the stacked terms is the max of their maxima)
+    sp = max(qp.primal_data_scale, float(np.abs(x).max(initial=0.0)), _TINY)
+    terms = np.concatenate((qp.P @ x + qp.q, qp.q, qp.A.T @ y, qp.G.T @ z, w))
+    sd = max(float(np.abs(terms).max(initial=0.0)), _TINY)
     return 1e-13 * sp, 1e-13 * sd
+
+
+_TINY = float(np.finfo(float).tiny)
 
 
 def solve_active_set(
@@ -150,11 +163,10 @@ def solve_active_set(
             break
         if not np.all(np.isfinite(x)):
             break
-        slack = qp.h - qp.G @ x
         tp, td = _tolerances(qp, x, y, z, w)
         new_bounds = np.where(bounds, w > td, x - qp.lb < -tp)
-        new_ineq = np.where(ineq, z > td, slack < -tp)
-        if np.array_equal(new_bounds, bounds) and np.array_equal(new_ineq, ineq):
+        new_ineq = np.where(ineq, z > td, qp.h - qp.G @ x < -tp) if qp.m_in else ineq
+        if (new_bounds == bounds).all() and (new_ineq == ineq).all():
             # free variables may sit a rounding error below their bound (weakly
             # active: x_i = lb_i with w_i = 0); put them on it
             return np.maximum(x, qp.lb), y, z, w, (bounds, ineq), it, "active-set"
