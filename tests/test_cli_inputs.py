@@ -253,6 +253,9 @@ def test_usage_errors_are_one_footqp_error_line(capsys):
                  ["reproduce", "--kinematics", "wrong"], ["params", "show"],
                  ["solve", "--no-such-flag"]):
         assert_one_error(*run(capsys, *argv))
+        # the line alone: no usage text before it
+        _, _, err = run(capsys, *argv)
+        assert len(err.strip().splitlines()) == 1, err
 
 
 # ------------------------------------------------- item 8: --json stays JSON

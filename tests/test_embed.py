@@ -332,6 +332,17 @@ def test_set_takes_numbers_only_and_changes_nothing_on_error(params, values):
         footqp.LoadCase(**values, **({"alpha_deg": 1.0} if "alpha_deg" not in values else {}))
 
 
+@pytest.mark.parametrize("offsets", [(0, 0, 30, 0, 0), (0, 0, 1e300, 0, 0)])
+def test_set_refuses_supports_out_of_reach_as_assemble_does(params, offsets):
+    """set() took a 30 cm (or 1e300 cm) support that assemble() refuses."""
+    block = cvxpy_block(params, CASES["heel share"])
+    with pytest.raises(footqp.errors.LoadCaseError, match="out of the foot's reach"):
+        block.set(floor_offset_cm=offsets)
+    assert np.array_equal(block.parameters["floor_offset_cm"].value, np.zeros(5))
+    with pytest.raises(footqp.errors.LoadCaseError, match="out of the foot's reach"):
+        footqp.assemble(params, CASES["heel share"].replace(floor_offset_cm=offsets))
+
+
 def test_reset_block_equals_footqp_solve_on_random_cases(params):
     """Seeded loop: set() then re-solve (no recompilation) = footqp.solve of the
     block's load case, for heel share, moment and heel up, both kinematics and models."""

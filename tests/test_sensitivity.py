@@ -15,6 +15,7 @@ from footqp import _complex_assembly as cx
 from footqp.cases import paper_case
 from footqp.cli import main
 from footqp.compliance import joint_alphas
+from footqp.errors import SolverSettingError
 from footqp.formulation import solve_bilateral
 from footqp.sensitivity import JacobianError, jacobian
 
@@ -606,13 +607,16 @@ def test_moment_at_its_limit_has_only_one_side():
     np.testing.assert_allclose(fd, left, rtol=0, atol=1e-6 * np.abs(left).max())
 
 
-@pytest.mark.parametrize("n_points", [2.5, True, "24", 0])
+@pytest.mark.parametrize("n_points", [2.5, True, "24", 0, 10**7])
 def test_quadrature_points_must_be_a_positive_integer(n_points):
-    """foot_terms took int(n_points): 2.5 became 2, True 1, '24' 24, silently."""
+    """foot_terms took int(n_points): 2.5 became 2, True 1, '24' 24, silently; 10**7
+    points asked for terabytes (MemoryError)."""
     case = footqp.LoadCase(alpha_deg=2.0, metatarsal_model="section")
-    with pytest.raises(ValueError, match="n_points must be a positive integer"):
+    with pytest.raises(SolverSettingError, match=r"'n_points'.*integer in 1\.\.1000"):
         jacobian(PARAMS, case, ["params:bone_modulus_Pa"], n_points=n_points)
-    with pytest.raises(ValueError, match="n_points must be a positive integer"):
+    with pytest.raises(SolverSettingError, match=r"'n_points'.*integer in 1\.\.1000"):
+        footqp.assemble(PARAMS, case, n_points=n_points)
+    with pytest.raises(SolverSettingError, match=r"'n_points'.*integer in 1\.\.1000"):
         footqp.solve_many(PARAMS, alpha_deg=2.0, metatarsal_model="section", n_points=n_points)
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from .compliance import (
     DEFAULT_QUADRATURE_POINTS,
     Compliance,
+    check_quadrature_points,
     joint_alphas,
     joint_compliance,
     metatarsal_compliance,
@@ -321,8 +322,7 @@ def foot_terms(
         An unknown ``metatarsals`` or ``metatarsal_model``, or ``"printed"`` bones
         on a parameter set without them.
     """
-    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
-        raise ValueError(f"n_points must be a positive integer, got {n_points!r}")  # not int()
+    n_points = check_quadrature_points(n_points)
     memo = _memo(params)
     key = ("foot_terms", metatarsals, metatarsal_model, int(n_points))
     terms = memo.get(key)

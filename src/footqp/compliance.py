@@ -42,6 +42,27 @@ __all__ = [
 #: exponentially; 24 points agree with 200 to 5e-15 relative on the paper's foot
 #: (``tests/test_compliance.py::test_quadrature_converges``).
 DEFAULT_QUADRATURE_POINTS = 24
+#: Most Gauss-Legendre points accepted (24 already agree with 200 to 5e-15; 10**7 points
+#: would need terabytes).
+MAX_QUADRATURE_POINTS = 1000
+
+
+def check_quadrature_points(n_points) -> int:
+    """``n_points`` as an int in ``1..MAX_QUADRATURE_POINTS``, else :class:`SolverSettingError`.
+
+    Booleans and floats are refused rather than truncated (``2.5`` is not 2, ``True``
+    is not 1).
+    """
+    from .errors import SolverSettingError
+
+    if (isinstance(n_points, (bool, np.bool_)) or not isinstance(n_points, (int, np.integer))
+            or not 1 <= n_points <= MAX_QUADRATURE_POINTS):
+        raise SolverSettingError(
+            "n_points", n_points,
+            f"must be an integer in 1..{MAX_QUADRATURE_POINTS} (Gauss-Legendre points of "
+            "the section model, eqs. 6-8)",
+        )
+    return int(n_points)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -224,8 +245,7 @@ def section_metatarsal_compliance(
     This is the physical sign (``a* > 0``): the paper's printed case-1 ``A`` is
     negative (see :func:`printed_metatarsal_compliance` and docs/model.md §7.1).
     """
-    if not isinstance(n_points, (int, np.integer)) or n_points < 1:
-        raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
+    n_points = check_quadrature_points(n_points)
     sc = Scales(params.total_load_N, params.foot_length_cm)
     modulus_N_cm2 = params.bone_modulus_Pa * 1e-4
     nodes, weights = np.polynomial.legendre.leggauss(int(n_points))

@@ -39,7 +39,7 @@ from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
 
-from .assembly import AssembledFoot, assemble, contact_hessian
+from .assembly import AssembledFoot, assemble, check_supports, contact_hessian
 from .compliance import Compliance, joint_alphas, joint_compliance, metatarsal_compliance
 from .errors import FootqpError, LoadCaseError, SolverError
 from .formulation import moment_equality
@@ -348,6 +348,8 @@ class FootBlock:
         try:
             self._set(values)
             case = self.load_case()
+            # a support out of a ray's reach is refused as assemble() refuses it
+            check_supports(self.params, case.floor_offset_cm)
             if case.prescribes_moment:
                 moment_equality(self.foot.arm, self.foot.heel_arm, np.array([case.moment]))
         except Exception:

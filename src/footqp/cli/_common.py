@@ -51,10 +51,13 @@ def _print_help(parser: argparse.ArgumentParser) -> Callable[[argparse.Namespace
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse with footqp's error line: ``footqp: error: ...`` (exit 2), after the usage."""
+    """argparse with footqp's one error line: ``footqp: error: ...`` (exit 2).
+
+    The usage text is not printed (the promise is one clear line on a bad input); the
+    line points to ``--help`` instead.
+    """
 
     def error(self, message: str):  # type: ignore[override]
-        self.print_usage(sys.stderr)
         self.exit(EXIT_ERROR, f"footqp: error: {message} (see `{self.prog} --help`)\n")
 
 
