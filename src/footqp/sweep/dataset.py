@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import SweepError
 from .tables import PARQUET_HINT
-from .writers import arrow_table, parquet_schema, partial_path, text_columns
+from .writers import arrow_table, parquet_options, parquet_schema, partial_path
 
 __all__ = ["Dataset", "is_dataset_target", "solve_and_write"]
 
@@ -56,7 +56,7 @@ def write_part(folder: str, index: int, names, metadata, columns) -> int:
     table = arrow_table(schema, columns)
     final = os.path.join(folder, part_name(index))
     tmp = os.path.join(folder, f".{part_name(index)}.{secrets.token_hex(4)}.tmp")
-    pq.write_table(table, tmp, use_dictionary=text_columns(names))
+    pq.write_table(table, tmp, **parquet_options(names))
     os.replace(tmp, final)
     return table.num_rows
 

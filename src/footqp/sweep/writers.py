@@ -44,6 +44,17 @@ def text_columns(names) -> list[str]:
     return [k for k in names if k in _STRINGS]
 
 
+def parquet_options(names) -> dict:
+    """Writer options: dictionary encoding for the text columns only (on float columns it
+    costs ~8x the write time and makes the file larger), min/max statistics for the
+    inputs only (what a reader filters on; on the results they cost half the write)."""
+    from .columns import result_columns
+
+    results = set(result_columns())
+    return {"use_dictionary": text_columns(names),
+            "write_statistics": [k for k in names if k not in results]}
+
+
 def parquet_schema(names, metadata: Mapping[str, str] | None = None):
     """The Arrow schema of a sweep table: float64 / text, each field with its unit."""
     import pyarrow as pa
@@ -63,7 +74,8 @@ def arrow_table(schema, columns: Mapping[str, np.ndarray]):
     for f in schema:
         v = columns[f.name]
         if f.type == pa.string():
-            arrays.append(pa.array(np.asarray(v, dtype=object), type=pa.string()))
+            # from a list: 7x faster than from an object ndarray
+            arrays.append(pa.array(np.asarray(v, dtype=object).tolist(), type=pa.string()))
         else:
             arrays.append(pa.array(np.asarray(v, dtype=float), type=pa.float64(),
                                    from_pandas=True))
@@ -147,10 +159,7 @@ class TableWriter:
             self.schema = self._schema(pa, metadata)
             self.tmp, self._fh = _open_temp(self.target)
             try:
-                # dictionary encoding only for the text columns: on float columns it
-                # costs ~8x the write time and makes the file larger
-                self._w = pq.ParquetWriter(self._fh, self.schema,
-                                           use_dictionary=text_columns(self.names))
+                self._w = pq.ParquetWriter(self._fh, self.schema, **parquet_options(self.names))
             except BaseException:
                 self._discard()
                 raise
