@@ -77,18 +77,67 @@ def _lu_solve(K, rhs, s):
 
 
 @numba.njit(cache=True, nogil=True)
-def active_set_rows(P, A, G, q, b, h, tol, rows, bounds, ineq, use_maps, maps, slot, max_iter,
-                    x, y, z, iterations, status, need):
+def _sign_tolerance(q, b, h, k):
+    """``1e-13 * max(1, |q_k|, |b_k|, |h_k|)``: row ``k``'s own sign tolerance (so an
+    answer does not depend on its batch-mates)."""
+    big = 0.0
+    for i in range(q.shape[1]):
+        big = max(big, abs(q[k, i]))
+    for i in range(b.shape[1]):
+        big = max(big, abs(b[k, i]))
+    for i in range(h.shape[1]):
+        big = max(big, abs(h[k, i]))
+    return 1e-13 * max(1.0, big)
+
+
+@numba.njit(cache=True, nogil=True)
+def _finish_row(k, P, A, G, q, x, y, z, bounds, g, w, clipped, grad):
+    """Row ``k``'s returned point as the certificate checks it: ``x`` and ``z`` clipped
+    at 0 (``clipped[k]`` how far below 0 ``x`` was), ``g = P x + q`` and the bound
+    multipliers ``w = max(g + A'y + G'z, 0)`` on the active bounds (0 elsewhere)."""
+    n = x.shape[1]
+    me = y.shape[1]
+    mi = z.shape[1]
+    c = 0.0
+    for i in range(n):
+        c = max(c, -x[k, i])
+        x[k, i] = max(x[k, i], 0.0)
+    clipped[k] = c
+    for i in range(mi):
+        z[k, i] = max(z[k, i], 0.0)
+    for j in range(n):
+        grad[j] = 0.0
+    for i in range(n):
+        xi = x[k, i]
+        for j in range(n):
+            grad[j] += P[j, i] * xi
+    for j in range(n):
+        g[k, j] = grad[j] + q[k, j]
+        ya = 0.0
+        for i in range(me):
+            ya += A[i, j] * y[k, i]
+        zg = 0.0
+        for i in range(mi):
+            zg += G[i, j] * z[k, i]
+        gr = (g[k, j] + ya) + zg
+        w[k, j] = max(gr, 0.0) if bounds[k, j] else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def active_set_rows(P, A, G, q, b, h, rows, bounds, ineq, use_maps, maps, slot, max_iter,
+                    x, y, z, iterations, status, need, g, w, clipped):
     """Run the active-set iteration on ``rows`` (in place on the output arrays).
 
     ``P`` is ``(1 or N, n, n)``, ``A`` ``(1 or N, me, n)``, ``G`` ``(1 or N, mi, n)``;
-    ``q, b, h`` ``(N, .)``; ``tol`` ``(N,)`` the sign tolerance of each row;
-    ``bounds, ineq`` the starting (and on return the final) active sets.  With
+    ``q, b, h`` ``(N, .)``; ``bounds, ineq`` the starting (and on return the final)
+    active sets.  With
     ``use_maps``, ``slot[code]`` is the index in ``maps`` of the ``(s, s + n)``
     map of active set ``code`` (bit i: bound i, bit n + j: inequality j), or -1;
     ``rhs @ map = [solution, P x + A'y + G'z]``.  ``status`` gets :data:`DONE`,
     :data:`UNSETTLED` (no settled set in ``max_iter`` solves), :data:`SINGULAR`, or
-    :data:`NEED_MAP` with the missing code in ``need``.
+    :data:`NEED_MAP` with the missing code in ``need``.  A row that settles
+    (:data:`DONE`) is finished at once (:func:`_finish_row`: ``x``, ``z`` clipped,
+    ``g``, ``w``, ``clipped``); the caller finishes the others after its fallback.
     """
     n = q.shape[1]
     me = b.shape[1]
@@ -102,7 +151,7 @@ def active_set_rows(P, A, G, q, b, h, tol, rows, bounds, ineq, use_maps, maps, s
         pk = k if P.shape[0] > 1 else 0
         ak = k if A.shape[0] > 1 else 0
         gk = k if G.shape[0] > 1 else 0
-        t = tol[k]
+        t = _sign_tolerance(q, b, h, k)
         status[k] = UNSETTLED
         for _ in range(max_iter):
             # right-hand side on this set: 0 for an active bound / inactive inequality
@@ -220,10 +269,12 @@ def active_set_rows(P, A, G, q, b, h, tol, rows, bounds, ineq, use_maps, maps, s
             if not changed:
                 status[k] = DONE
                 break
+        if status[k] == DONE:
+            _finish_row(k, P[pk], A[ak], G[gk], q, x, y, z, bounds, g, w, clipped, grad)
 
 
 @numba.njit(cache=True, nogil=True)
-def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, tol, max_iter,
+def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
                 x, y, z, w, g, clipped, bounds, ineq, iterations, status):  # pragma: no cover
     """Rows of a Hessian family, each row its own ``P``, built, checked, solved in one pass.
 
@@ -285,7 +336,7 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, tol, max_iter,
         shift = threshold * scale if scale > 0 else 0.0
         if not reduced_pd_sparse(P, Z, nz, count, shift, T, R) or not scale > 0:
             return k
-        t = tol[k]
+        t = _sign_tolerance(q, b, h, k)
         status[k] = UNSETTLED
         for _ in range(max_iter):
             f = 0  # the free rows: inactive bounds, equalities, active inequalities
@@ -362,27 +413,5 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, tol, max_iter,
                 status[k] = DONE
                 break
         # the returned point, as solve_batch hands it to the certificate
-        c = 0.0
-        for i in range(n):
-            c = max(c, -x[k, i])
-            x[k, i] = max(x[k, i], 0.0)
-        clipped[k] = c
-        for i in range(mi):
-            z[k, i] = max(z[k, i], 0.0)
-        for j in range(n):
-            grad[j] = 0.0
-        for i in range(n):
-            xi = x[k, i]
-            for j in range(n):
-                grad[j] += P[j, i] * xi
-        for j in range(n):
-            g[k, j] = grad[j] + q[k, j]
-            ya = 0.0
-            for i in range(me):
-                ya += A[i, j] * y[k, i]
-            zg = 0.0
-            for i in range(mi):
-                zg += G[i, j] * z[k, i]
-            gr = (g[k, j] + ya) + zg
-            w[k, j] = max(gr, 0.0) if bounds[k, j] else 0.0
+        _finish_row(k, P, A, G, q, x, y, z, bounds, g, w, clipped, grad)
     return -1

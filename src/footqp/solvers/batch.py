@@ -173,10 +173,6 @@ def solve_batch(
     is_shared = P.ndim == 2 and A.ndim == 2 and G.ndim == 2
     if is_shared and shared is None:
         shared = SharedKKT(P, A, G)
-    # sign tolerance per QP (so an answer does not depend on its batch-mates)
-    tol_all = 1e-13 * np.maximum(
-        1.0, np.abs(np.concatenate([q, b, h], axis=1)).max(axis=1, initial=0.0)
-    )[:, None]
     bounds = np.zeros((N, n), bool) if bounds0 is None else np.array(bounds0, bool)
     ineq = np.zeros((N, mi), bool) if ineq0 is None else np.array(ineq0, bool)
     x = np.zeros((N, n))
@@ -185,6 +181,7 @@ def solve_batch(
     iterations = np.zeros(N, np.int32)
     status = np.zeros(N, np.int8)
     need = np.zeros(N, np.int64)
+    g, w, clipped = np.empty((N, n)), np.empty((N, n)), np.empty(N)  # set per row
     # C-contiguous, writable float arrays only: one compiled signature of the kernel
     # (numba compiles, and caches, one version per layout and read-only flag)
     P3, A3, G3, q, b, h = (np.require(M, float, ["C", "W"]) for M in (
@@ -192,22 +189,21 @@ def solve_batch(
         G if G.ndim == 3 else G[None], q, b, h))
     bounds, ineq = np.require(bounds, bool, ["C", "W"]), np.require(ineq, bool, ["C", "W"])
     rows = np.arange(N)
-    tol = np.require(tol_all[:, 0], float, ["C", "W"])
     if is_shared:
         # One inverse per active set met (SharedKKT, numpy); the kernel stops a row at
         # a set not in the table yet, the missing inverses are added, the rows resume.
         while rows.size:
             maps, slot = _map_table(shared, n + mi)
-            active_set_rows(P3, A3, G3, q, b, h, tol, rows, bounds, ineq, True, maps, slot,
-                            max_iter, x, y, z, iterations, status, need)
+            active_set_rows(P3, A3, G3, q, b, h, rows, bounds, ineq, True, maps, slot,
+                            max_iter, x, y, z, iterations, status, need, g, w, clipped)
             rows = rows[status[rows] == NEED_MAP]
             for code in np.unique(need[rows]):
                 bits = (int(code) >> np.arange(n + mi)) & 1 == 1
                 shared.inverse(int(code), bits[:n], bits[n:])
     else:
         empty_maps, empty_slot = np.zeros((0, 1, 1)), np.zeros(0, np.int64)
-        active_set_rows(P3, A3, G3, q, b, h, tol, rows, bounds, ineq, False, empty_maps,
-                        empty_slot, max_iter, x, y, z, iterations, status, need)
+        active_set_rows(P3, A3, G3, q, b, h, rows, bounds, ineq, False, empty_maps,
+                        empty_slot, max_iter, x, y, z, iterations, status, need, g, w, clipped)
     pending = np.flatnonzero(status == UNSETTLED)
     stuck = [np.flatnonzero(status == SINGULAR)]  # singular KKT on a set: single-QP method
 
@@ -227,20 +223,32 @@ def solve_batch(
             iterations[k] += it
             fallback[k] = True
 
-    # weakly active variables a rounding error below 0: clipped, the clipped part
-    # counted in the certificate (a large one fails it)
-    clipped = np.maximum(-x.min(axis=1, initial=0.0), 0.0)
-    x = np.maximum(x, 0.0)
-    z = np.maximum(z, 0.0)  # likewise the inequality multipliers (the change shows in grad)
-    g = _matvec(P, x) + q  # the objective's gradient at the returned x
-    grad = g.copy()  # + A'y + G'z
-    if me:
-        grad += y @ A if A.ndim == 2 else np.einsum("kij,ki->kj", A, y)
-    if mi:
-        grad += z @ G if G.ndim == 2 else np.einsum("kij,ki->kj", G, z)
-    w = np.where(bounds, np.maximum(grad, 0.0), 0.0)
-    residual = kkt_residual_max(A, G, b, h, x, z, w, grad, y=y, q=q, clipped=clipped, g=g)
+    if pending.size:
+        # weakly active variables a rounding error below 0: clipped, the clipped part
+        # counted in the certificate (a large one fails it); the kernel did the others
+        _finish(P[pending] if P.ndim == 3 else P, A, G, q, x, y, z, bounds, pending, g, w,
+                clipped)
+    residual = kkt_residual_max(A, G, b, h, x, z, w, None, y=y, q=q, clipped=clipped, g=g)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback)
+
+
+def _finish(P, A, G, q, x, y, z, bounds, rows, g, w, clipped) -> None:
+    """The kernel's finishing of a row (``_batch_kernel._finish_row``) in numpy, for
+    ``rows`` (the fallback's): ``x``, ``z`` clipped at 0, ``clipped``, ``g = P x + q``,
+    ``w``.  ``P`` ``(n, n)`` shared or ``(len(rows), n, n)``; ``A``, ``G`` shared or
+    stacked ``(N, ., n)``."""
+    xs = x[rows]
+    clipped[rows] = np.maximum(-xs.min(axis=1, initial=0.0), 0.0)
+    x[rows] = xs = np.maximum(xs, 0.0)
+    z[rows] = zs = np.maximum(z[rows], 0.0)
+    gs = _matvec(P, xs) + q[rows]
+    grad = gs.copy()
+    if A.shape[-2]:
+        grad += y[rows] @ A if A.ndim == 2 else np.einsum("kij,ki->kj", A[rows], y[rows])
+    if G.shape[-2]:
+        grad += zs @ G if G.ndim == 2 else np.einsum("kij,ki->kj", G[rows], zs)
+    g[rows] = gs
+    w[rows] = np.where(bounds[rows], np.maximum(grad, 0.0), 0.0)
 
 
 def family_hessians(U, B, D, alpha, p) -> np.ndarray:
@@ -282,18 +290,14 @@ def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: in
     alpha = np.ascontiguousarray(alpha, dtype=float)
     p = np.ascontiguousarray(p, dtype=float)
     Z = np.ascontiguousarray(Z, dtype=float)
-    # sign tolerance per QP, as solve_batch's
-    tol = np.require(1e-13 * np.maximum(
-        1.0, np.abs(np.concatenate([q, b, h], axis=1)).max(axis=1, initial=0.0)),
-        float, ["C", "W"])
     x, g, w = np.zeros((N, n)), np.empty((N, n)), np.empty((N, n))
     y, z = np.zeros((N, me)), np.zeros((N, mi))
     clipped = np.empty(N)
     bounds, ineq = np.zeros((N, n), bool), np.zeros((N, mi), bool)
     iterations = np.zeros(N, np.int32)
     status = np.zeros(N, np.int8)
-    bad = family_rows(U, B, D, alpha, p, Z, float(threshold), A, G, q, b, h, tol,
-                      int(max_iter), x, y, z, w, g, clipped, bounds, ineq, iterations, status)
+    bad = family_rows(U, B, D, alpha, p, Z, float(threshold), A, G, q, b, h, int(max_iter),
+                      x, y, z, w, g, clipped, bounds, ineq, iterations, status)
     if bad >= 0:
         return None, int(bad)
     fallback = np.zeros(N, bool)
@@ -309,16 +313,7 @@ def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: in
             x[k], y[k], z[k], bounds[k], ineq[k] = xk, yk, zk, bk, ik
             iterations[k] += it
             fallback[k] = True
-        xs = x[pending]
-        clipped[pending] = np.maximum(-xs.min(axis=1, initial=0.0), 0.0)
-        x[pending] = xs = np.maximum(xs, 0.0)
-        z[pending] = zs = np.maximum(z[pending], 0.0)
-        gs = _matvec(Pk, xs) + q[pending]
-        grad = gs + y[pending] @ A
-        if mi:
-            grad += zs @ G
-        g[pending] = gs
-        w[pending] = np.where(bounds[pending], np.maximum(grad, 0.0), 0.0)
+        _finish(Pk, A, G, q, x, y, z, bounds, pending, g, w, clipped)
     residual = kkt_residual_max(A, G, b, h, x, z, w, None, y=y, q=q, clipped=clipped, g=g)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback), -1
 
