@@ -287,6 +287,18 @@ def test_table_gives_gaps_and_slacks_in_mm(params):
         assert _by_gid(fig, "unloaded:heel")
     finally:
         plt.close(fig)
+    # the paper's bilateral answer to that moment pulls the heel down: red disc, red cell
+    bil = sol.bilateral()
+    assert bil.R0 < 0
+    fig = foot_figure(sol, compare_bilateral=True)
+    try:
+        assert set(_by_gid(fig, "pull:")) == {"pull:heel"}
+        tab = [t for ax in fig.axes for t in ax.tables][1]  # the bilateral panel's table
+        cell = tab.get_celld()[(6, 1)]
+        assert cell.get_text().get_text() == f"{bil.R0:.4f}"
+        assert to_rgba(cell.get_text().get_color())[:3] == pytest.approx(to_rgba("#c0392b")[:3])
+    finally:
+        plt.close(fig)
 
 
 def test_side_view_labels_stay_inside_their_panels(case24):

@@ -356,6 +356,8 @@ def _table_view(ax, loads: _Loads) -> None:
             cell.get_text().set_color(_PULL)
         if r > 0 and c == 2 and r <= N_RAYS and loads.T[r - 1] < 0:
             cell.get_text().set_color(_PULL)
+        if r == N_RAYS + 1 and c == 1 and loads.R0 < 0:  # the bilateral heel pulled down
+            cell.get_text().set_color(_PULL)
     ax.set_title(f"M = {loads.M:.4f} W L" + (" (prescribed)" if loads.moment_given else ""),
                  fontsize=7.5)
 
