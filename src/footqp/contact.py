@@ -7,12 +7,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from . import solvers as _solvers  # looked up per call (tests patch solvers.solve_qp)
 from .assembly import AssembledFoot, assemble
 from .errors import SolverError, SolverNotAvailableError
 from .loadcase import LoadCase
 from .parameters import FootParameters
 from .problem import EXACT_TOLERANCE, MAX_TOLERANCE, check_tolerance, kkt_residuals
 from .solution import ContactSolution
+from .solvers import tolerance_of
+from .solvers.polish import polish as polish_result
+from .solvers.polish import recover_multipliers
 
 __all__ = ["DEFAULT_SOLVER", "certify", "solve"]
 
@@ -29,8 +33,6 @@ def default_tolerance(polish: bool, accuracy: str | float = "default") -> float:
     Polished: ``1e-10``.  Unpolished: ``10 * accuracy`` clamped to
     ``[1e-6, 1e-3]`` (``1e-5`` at the backend's default accuracy).
     """
-    from .solvers import tolerance_of
-
     if polish:
         return POLISHED_TOLERANCE
     acc = tolerance_of(accuracy)
@@ -114,10 +116,6 @@ def solve(
     IndeterminateError
         The forces are not determined (:func:`footqp.formulation.check_determinate`).
     """
-    from .solvers import solve_qp, tolerance_of
-    from .solvers.polish import polish as polish_result
-    from .solvers.polish import recover_multipliers
-
     if isinstance(foot, AssembledFoot):
         if case is not None and case is not foot.case:
             raise ValueError("give either an assembled foot or parameters and a case")
@@ -137,14 +135,14 @@ def solve(
     chain = list(dict.fromkeys(chain))
     tolerance_of(accuracy)  # a bad accuracy is the caller's error, not a backend failure
     if tolerance is None:
-        tolerance = default_tolerance(polish, accuracy)
+        tolerance = POLISHED_TOLERANCE if polish else default_tolerance(polish, accuracy)
     else:
         tolerance = check_tolerance(tolerance)
     failures = []
     for name in chain:
         t0 = time.perf_counter()
         try:
-            result = solve_qp(qp, name, accuracy=accuracy, scale=scale, check=False)
+            result = _solvers.solve_qp(qp, name, accuracy=accuracy, scale=scale, check=False)
         except SolverNotAvailableError:
             raise  # a wrong or missing solver name is the caller's to fix
         except Exception as exc:  # a backend package that raises: a failure like any other

@@ -120,10 +120,10 @@ class QuadraticProgram:
         KKT points that are not minima.  Either way its answer would not be the
         answer to this problem.  Checked once per problem (memoized).
         """
-        from .errors import ProblemDataError
-
         if self.memo.get("convex"):
             return
+        from .errors import ProblemDataError
+
         P = self.P
         scale = float(np.abs(P).max(initial=0.0))
         asym = float(np.abs(P - P.T).max(initial=0.0))
@@ -133,8 +133,10 @@ class QuadraticProgram:
                 f"max |P| = {scale:.3e})"
             )
         if scale > 0:
+            shifted = P.copy()  # P + 1e-12 max|P| I, the identity's zeros not added
+            shifted.flat[:: self.n + 1] += 1e-12 * scale
             try:
-                np.linalg.cholesky(P + (1e-12 * scale) * np.eye(self.n))
+                np.linalg.cholesky(shifted)
             except np.linalg.LinAlgError:
                 ev = float(np.linalg.eigvalsh(P)[0])
                 raise ProblemDataError(
@@ -418,7 +420,8 @@ def kkt_residual_arrays(A, G, b, h, lb, q, x, y, z, w, g):
                       0.0) / sd
     comp = np.abs(cat([np.minimum(w / sdc, gap / spc), np.minimum(zn / sdc, slack / spc)],
                       axis=1)).max(axis=1, initial=0.0)
-    finite = np.isfinite(primal) & np.isfinite(dual) & np.isfinite(comp)
+    # the three are >= 0 or NaN: their sum is finite exactly when each is
+    finite = np.isfinite(primal + dual + comp)
     if not finite.all():  # a non-finite point certifies nothing
         primal = np.where(finite, primal, np.inf)
     return primal, dual, comp, sp, sd
