@@ -163,10 +163,20 @@ class ContactSolution:
         active = active_bounds.tolist()
         lifted = tuple(j + 1 for j in range(n) if active[j])
         slack_b = tuple(j + 1 for j in range(n) if active[n + j])
-        return cls(R=R, T=T, M=M, R0=R0, gap=gap, slack=slack, floor_height=floor_height,
-                   floor_rotation=floor_rotation, heel_gap=heel_gap, lifted_heads=lifted,
-                   slack_bands=slack_b, heel_unloaded=heel_unloaded, residuals=residuals,
-                   foot=foot, **meta)
+        values = dict(R=R, T=T, M=M, R0=R0, gap=gap, slack=slack, floor_height=floor_height,
+                      floor_rotation=floor_rotation, heel_gap=heel_gap, lifted_heads=lifted,
+                      slack_bands=slack_b, heel_unloaded=heel_unloaded, residuals=residuals,
+                      foot=foot)
+        keys = meta.keys()
+        if cls is not ContactSolution or not (_META_REQUIRED <= keys <= _META_ALL):
+            return cls(**values, **meta)  # the dataclass's own errors (or a subclass's init)
+        # every field given, each final: set directly (the frozen dataclass's __init__
+        # costs as much as the rest of this method)
+        out = object.__new__(cls)
+        values["raw_status"] = ""
+        values.update(meta)
+        out.__dict__.update(values)
+        return out
 
     # ------------------------------------------------------------ physical units
     @property
@@ -291,3 +301,11 @@ class ContactSolution:
         if self.heel_unloaded:
             lines.append("  heel unloaded (R0 = 0)")
         return "\n".join(lines)
+
+
+#: The fields :meth:`ContactSolution.from_kkt` takes as keywords (``raw_status`` optional).
+_META_ALL = frozenset(
+    ("status", "raw_status", "solver", "setup_time", "solve_time", "polish_time",
+     "polish_change", "polished")
+)
+_META_REQUIRED = _META_ALL - {"raw_status"}
