@@ -430,8 +430,10 @@ def iter_solve_many(
                 few = len(feet) <= limit
         if few:
             which = which.reshape(-1)
-            # the one determinacy rule (footqp.formulation.determinate), per distinct foot
-            _check_determinate(hessian(first), A[0], which, start)
+            # the one determinacy rule (footqp.formulation.determinate), per distinct foot;
+            # a foot with cached KKT inverses passed it before (same foot, same equality row)
+            if not all(f.tobytes() in shared_cache for f in feet):
+                _check_determinate(hessian(first), A[0], which, start)
             res = _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh,
                                  shared_cache)
             hess = None
