@@ -47,10 +47,13 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     """
     n, me = qp.n, qp.m_eq
     keep = np.concatenate((~bounds, _TRUE[:me] if me <= 8 else np.ones(me, bool), ineq))
-    drop = ~keep
-    K = np.where(keep[:, None] & keep, qp.kkt_matrix, 0.0)
-    K[drop, drop] = 1.0
-    rhs = np.where(keep, qp.shifted_rhs, 0.0)
+    if keep.all():  # nothing fixed (the first pass from an empty set): the KKT system
+        K, rhs = qp.kkt_matrix, qp.shifted_rhs
+    else:
+        drop = ~keep
+        K = np.where(keep[:, None] & keep, qp.kkt_matrix, 0.0)
+        K[drop, drop] = 1.0
+        rhs = np.where(keep, qp.shifted_rhs, 0.0)
     try:
         sol = np.linalg.solve(K, rhs)
         singular = False
@@ -64,7 +67,10 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     x = qp.lb + sol[:n]
     y = sol[n : n + me]
     z = sol[n + me :]
-    w = np.where(bounds, qp.kkt_matrix[:n] @ sol + _P_lb(qp) + qp.q, 0.0)
+    if bounds.any():
+        w = np.where(bounds, qp.kkt_matrix[:n] @ sol + _P_lb(qp) + qp.q, 0.0)
+    else:
+        w = np.zeros(n)
     if singular:
         td = _tolerances(qp, x, y, z, w)[1]
         if (w < -td).any() or (z < -td).any():
