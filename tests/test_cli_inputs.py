@@ -466,3 +466,15 @@ def test_soft_but_allowed_alpha_is_certified(capsys, foot_params):
     data = _solve_json(capsys, "--alpha-deg", "1e6")
     ref = footqp.solve(foot_params, footqp.LoadCase(alpha_deg=1e6), solver="active-set")
     np.testing.assert_allclose(data["R"], ref.R, rtol=0, atol=1e-8)
+
+
+def test_tiny_negative_bilateral_force_is_not_printed_as_zero(capsys):
+    """Case 26 under exact kinematics has a bilateral R5 of about -8e-6: printed with four
+    decimals it read '-0.0000 ... INVALID: R5 < 0'."""
+    code, out, _ = run(capsys, "solve", "--case", "26", "--kinematics", "exact")
+    assert code == 0
+    line = next(ln for ln in out.splitlines() if ln.startswith("paper's bilateral"))
+    assert "INVALID: R5 < 0" in line
+    assert "-0.0000" not in line
+    r5 = float(line.split("R = [", 1)[1].split("]", 1)[0].split(",")[4])
+    assert r5 < 0

@@ -29,8 +29,12 @@ def _floor_offsets(text: str) -> tuple[float, ...]:
 
 
 def _num(value: float) -> str:
-    """Four decimals, as the table; scientific beyond 1e6 (a 300-digit number is no help)."""
-    return f"{value:.4f}" if abs(value) < 1e6 else f"{value:.4e}"
+    """Four decimals, as the table; scientific beyond 1e6 (a 300-digit number is no help)
+    and for a nonzero value that four decimals would show as 0 (``-0.0000`` flagged
+    "< 0" reads as a contradiction; ``-4.1e-06`` does not)."""
+    if (value != 0 and abs(value) < 5e-5) or abs(value) >= 1e6:
+        return f"{value:.4e}"
+    return f"{value:.4f}"
 
 
 @command
