@@ -71,14 +71,24 @@ def _constraint_csc(M: np.ndarray) -> _CSC:
     """``[M; -I]`` in CSC: ``M`` (the equality and inequality rows) dense, then the
     bounds' identity, one entry per column."""
     k, n = M.shape
-    data = np.empty((k + 1, n))
-    data[:k] = M
-    data[k] = -1.0
+    data = np.empty((n, k + 1))  # column by column: M's column, then the -1
+    data[:, :k] = M.T
+    data[:, k] = -1.0
+    indices, indptr = _constraint_pattern(k, n)
+    return _CSC(data.ravel(), indices, indptr, (k + n, n))
+
+
+@functools.lru_cache(maxsize=8)
+def _constraint_pattern(k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(indices, indptr)`` of :func:`_constraint_csc` (a constant per shape, read-only)."""
     idx = np.empty((k + 1, n), np.int64)
     idx[:k] = np.arange(k)[:, None]
     idx[k] = k + np.arange(n)
+    indices = idx.ravel(order="F")
     indptr = np.arange(0, (k + 1) * n + 1, k + 1, dtype=np.int64)
-    return _CSC(data.ravel(order="F"), idx.ravel(order="F"), indptr, (k + n, n))
+    for a in (indices, indptr):
+        a.setflags(write=False)
+    return indices, indptr
 
 
 def solve(

@@ -57,7 +57,14 @@ class Scaling:
         y = None if result.y is None else self.E * result.y / self.c
         z = None if result.z is None else self.F * result.z / self.c
         w = None if result.w is None else result.w / (self.c * self.D)
-        return replace(result, x=x, y=y, z=z, w=w)
+        if type(result) is not SolverResult:
+            return replace(result, x=x, y=y, z=z, w=w)
+        # the same result with the four arrays replaced: its status fields are already
+        # normalized (what replace() would re-run __post_init__ for), so set directly
+        out = object.__new__(SolverResult)
+        out.__dict__.update(result.__dict__)
+        out.__dict__.update(x=x, y=y, z=z, w=w)
+        return out
 
 
 def scale_qp(
