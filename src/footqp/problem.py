@@ -414,12 +414,12 @@ def kkt_residual_arrays(A, G, b, h, lb, q, x, y, z, w, g):
     slack = h - Gx
     gap = x - lb
     spc, sdc = sp[:, None], sd[:, None]
-    primal = np.maximum(cat([np.abs(Ax - b), -slack, -gap], axis=1).max(axis=1, initial=0.0),
-                        0.0) / sp
-    dual = np.maximum(cat([np.abs(g + cA + cG - w), -w, -zn], axis=1).max(axis=1, initial=0.0),
-                      0.0) / sd
-    comp = np.abs(cat([np.minimum(w / sdc, gap / spc), np.minimum(zn / sdc, slack / spc)],
-                      axis=1)).max(axis=1, initial=0.0)
+    # (a max with initial=0.0 is already >= 0, or NaN)
+    primal = cat([np.abs(Ax - b), -slack, -gap], axis=1).max(axis=1, initial=0.0) / sp
+    dual = cat([np.abs(g + cA + cG - w), -w, -zn], axis=1).max(axis=1, initial=0.0) / sd
+    # each pair's members divided by their own scale, the pairs side by side
+    comp = np.abs(np.minimum(cat([w, zn], axis=1) / sdc, cat([gap, slack], axis=1) / spc)
+                  ).max(axis=1, initial=0.0)
     # the three are >= 0 or NaN: their sum is finite exactly when each is
     finite = np.isfinite(primal + dual + comp)
     if not finite.all():  # a non-finite point certifies nothing
