@@ -26,24 +26,33 @@ def detect_active_set(
     primal scale, where the backend gives no multipliers)."""
     x = result.x
     gap = x - qp.lb
-    slack = qp.h - qp.G @ x
     # multipliers and distances compared in the certificate's units (each divided by its
     # own scale), so the guess does not change when P and q are rescaled
-    tiny = np.finfo(float).tiny
+    tiny = _TINY
     sp = max(qp.primal_data_scale, float(np.abs(x).max(initial=0.0)), tiny)
+    grad = None  # max |P x + q|, computed once if needed
     if result.w is not None:
-        sd = max(float(np.abs(result.w).max(initial=0.0)),
-                 float(np.abs(qp.P @ x + qp.q).max(initial=0.0)), tiny)
+        grad = float(np.abs(qp.P @ x + qp.q).max(initial=0.0))
+        sd = max(float(np.abs(result.w).max(initial=0.0)), grad, tiny)
         bounds = result.w / sd > gap / sp
     else:
         bounds = gap < threshold * sp
-    if result.z is not None and qp.m_in:
-        sd = max(float(np.abs(qp.G.T @ result.z).max(initial=0.0)),
-                 float(np.abs(qp.P @ x + qp.q).max(initial=0.0)), tiny)
+    if not qp.m_in:
+        return np.asarray(bounds, bool), _NO_ROWS
+    slack = qp.h - qp.G @ x
+    if result.z is not None:
+        if grad is None:
+            grad = float(np.abs(qp.P @ x + qp.q).max(initial=0.0))
+        sd = max(float(np.abs(qp.G.T @ result.z).max(initial=0.0)), grad, tiny)
         ineq = result.z * np.abs(qp.G).max(axis=1) / sd > slack / sp
     else:
         ineq = slack < threshold * sp
     return np.asarray(bounds, bool), np.asarray(ineq, bool)
+
+
+_TINY = float(np.finfo(float).tiny)
+_NO_ROWS = np.zeros(0, bool)
+_NO_ROWS.setflags(write=False)
 
 
 def polish(qp: QuadraticProgram, result: SolverResult):
