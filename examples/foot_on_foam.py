@@ -14,13 +14,12 @@ against the foam compliance).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 
 import numpy as np
 
 import footqp
+from footqp._atomic import atomic_output
 from footqp.problem import QuadraticProgram, kkt_residuals
 from footqp.solvers.polish import polish
 
@@ -125,17 +124,13 @@ def _plot(results, path) -> None:
     np.atleast_1d(axes)[0].set_ylabel("head load (N)")
     np.atleast_1d(axes)[0].legend(fontsize=8)
     fig.tight_layout()
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=120)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is for sharing
-        os.replace(tmp, path)
+        # footqp's atomic writer: a temporary file beside the target, renamed on success
+        # (a symlink written through, a device written into, a replaced file keeps its mode)
+        with atomic_output(path, "wb") as fh:
+            fig.savefig(fh, dpi=120, format="png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 if __name__ == "__main__":

@@ -27,13 +27,12 @@ Run ``python examples/global_sensitivity.py [--n 256] [--plot FILE]``.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 
 import numpy as np
 
 import footqp
+from footqp._atomic import atomic_output
 
 FOOT_INPUTS = {  # name: (low, high) factor on the parameter set's value
     "E_p": (0.5, 1.5),
@@ -148,16 +147,13 @@ def _plot(out, names, path) -> None:
     ax.set_ylabel("first-order Sobol index S1")
     ax.legend(fontsize=8, ncol=5)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=120)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is for sharing
-        os.replace(tmp, path)
+        # footqp's atomic writer: a temporary file beside the target, renamed on success
+        # (a symlink written through, a device written into, a replaced file keeps its mode)
+        with atomic_output(path, "wb") as fh:
+            fig.savefig(fh, dpi=120, format="png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ import sys
 import numpy as np
 
 import footqp
+from footqp._atomic import atomic_output
 
 #: Standard deviation of the measured head loads (fraction of W).
 NOISE = 0.002
@@ -142,8 +143,13 @@ def _plot(names, truth, alpha, se, sv, path):
     ax2.semilogy(np.arange(1, len(sv) + 1), sv, "o-")
     ax2.set(xlabel="index", ylabel="singular value", title="dR / d log(alpha)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        # footqp's atomic writer: a temporary file beside the target, renamed on success
+        # (a symlink written through, a device written into, a replaced file keeps its mode)
+        with atomic_output(path, "wb") as fh:
+            fig.savefig(fh, dpi=120, format="png")
+    finally:
+        plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ import sys
 import numpy as np
 
 import footqp
+from footqp._atomic import atomic_output
 from footqp.cases import paper_case
 
 #: Largest load any of heads 1-4 may carry, fraction of W.
@@ -148,8 +149,13 @@ def _plot(params, z, sol, base, path):
             title="Through the optimum")
     ax2.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        # footqp's atomic writer: a temporary file beside the target, renamed on success
+        # (a symlink written through, a device written into, a replaced file keeps its mode)
+        with atomic_output(path, "wb") as fh:
+            fig.savefig(fh, dpi=120, format="png")
+    finally:
+        plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,6 @@ import io
 import json
 import os
 import re
-import secrets
 import stat
 import zipfile
 from collections.abc import Mapping
@@ -33,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ._atomic import atomic_output
 from .errors import FootqpError
 from .parameters import N_RAYS
 from .problem import QuadraticProgram
@@ -167,65 +167,10 @@ def _format_of(path: Path, fmt: str | None) -> str:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path``: a temporary file beside the target, renamed on success.
-
-    * A symlink is written through: its target is replaced, the link kept.
-    * An existing target that is not a regular file (``/dev/null``, a FIFO) is
-      written into, never renamed over (renaming would replace the device node).
-    * A new file gets the usual permissions (``0o666`` less the umask), an
-      existing one keeps its own; the data is flushed to disk before the rename.
-    """
-    path = Path(path)
-    try:
-        st = os.stat(path)  # through a symlink
-    except FileNotFoundError:
-        st = None
-    except OSError as exc:
-        raise ProblemFileError(f"cannot write {str(path)!r} ({exc.strerror or exc})") from None
-    if st is not None and stat.S_ISDIR(st.st_mode):
-        raise ProblemFileError(f"cannot write {str(path)!r}: it is a directory")
-    if st is not None and not stat.S_ISREG(st.st_mode):
-        # a device, FIFO or pipe (/dev/null, /dev/stdout): write into it, never rename over
-        try:
-            with open(path, "wb") as fh:
-                fh.write(data)
-        except OSError as exc:
-            raise ProblemFileError(f"cannot write {str(path)!r} "
-                                   f"({exc.strerror or exc})") from None
-        return
-    if path.is_symlink():  # replace the link's target, keep the link
-        path = Path(os.path.realpath(path))
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise ProblemFileError(f"cannot write {str(path)!r}: directory {str(parent)!r} "
-                               "does not exist")
-    mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666
-    tmp = None
-    try:
-        for _attempt in range(100):
-            tmp = parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-            try:
-                # os.open applies the umask to a new file, as open() does
-                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
-                break
-            except FileExistsError:  # pragma: no cover - a 32-bit random name taken
-                continue
-        else:  # pragma: no cover
-            raise ProblemFileError(f"cannot create a temporary file beside {str(path)!r}")
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        if st is not None:
-            os.chmod(tmp, mode)  # the target's own mode, whatever the umask
-        os.replace(tmp, path)
-    except BaseException as exc:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
-        if isinstance(exc, OSError):  # name the file asked for, not the temporary one
-            raise ProblemFileError(f"cannot write {str(path)!r} "
-                                   f"({exc.strerror or exc})") from None
-        raise
+    """Write ``data`` to ``path`` atomically (:mod:`footqp._atomic`: a symlink written
+    through, a device or FIFO written into, a replaced file keeps its mode)."""
+    with atomic_output(path, "wb", error=ProblemFileError) as fh:
+        fh.write(data)
 
 
 def _dumps(doc: Mapping[str, Any]) -> str:

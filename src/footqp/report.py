@@ -458,13 +458,11 @@ def write_report(
         raise ReportError(f"report {os.fspath(path)!r}: the format is .html or .md")
     report = build_report(params, bench=bench, solver=solver)
     text = render_html(report) if kind.startswith("htm") else render_markdown(report)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    from ._atomic import atomic_output
+
+    # footqp._atomic: a symlink written through, a device or FIFO written into, a
+    # replaced file keeps its mode; the folders are made
+    with atomic_output(out, "w", encoding="utf-8", make_parents=True) as fh:
+        fh.write(text)
     return out
 

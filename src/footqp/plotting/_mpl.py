@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 __all__ = ["_pyplot", "_save_png"]
@@ -34,22 +32,15 @@ def _save_png(fig, path, *, dpi: int = 120, tight: bool = True) -> Path:
 
     The parent folders are made; the image goes to a temporary file beside the
     target, renamed over it only once complete (an interrupted run never leaves
-    a truncated PNG).
+    a truncated PNG).  :mod:`footqp._atomic`: a symlink is written through, a
+    device or FIFO written into, a new file gets ``0o666`` less the umask and a
+    replaced one keeps its mode.
     """
+    from .._atomic import atomic_output
+
     if tight:
         fig.tight_layout()
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, dpi=dpi, format="png")
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a picture is for sharing
-        os.replace(tmp, out)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_output(out, "wb", make_parents=True) as fh:
+        fig.savefig(fh, dpi=dpi, format="png")
     return out

@@ -21,10 +21,12 @@ import os
 import re
 import secrets
 import shutil
+import stat
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_output
 from .errors import SweepError
 from .tables import PARQUET_HINT
 from .writers import arrow_table, parquet_options, parquet_schema, partial_path
@@ -54,10 +56,10 @@ def write_part(folder: str, index: int, names, metadata, columns) -> int:
         raise ImportError(PARQUET_HINT) from exc
     schema = parquet_schema(names, metadata)
     table = arrow_table(schema, columns)
-    final = os.path.join(folder, part_name(index))
-    tmp = os.path.join(folder, f".{part_name(index)}.{secrets.token_hex(4)}.tmp")
-    pq.write_table(table, tmp, **parquet_options(names))
-    os.replace(tmp, final)
+    # atomic (footqp._atomic): a part appears whole or not at all; after an abort moved
+    # the folder away, the temporary file's directory is gone and nothing is written
+    with atomic_output(os.path.join(folder, part_name(index))) as fh:
+        pq.write_table(table, fh, **parquet_options(names))
     return table.num_rows
 
 
@@ -86,20 +88,27 @@ class Dataset:
 
     def __init__(self, out):
         text = os.fspath(out).rstrip("/" + os.sep) or os.fspath(out)
-        self.target = Path(text)
+        self.path = Path(text)  # the name asked for (its .partial goes beside it)
+        # a symlink to a dataset is written through: its directory replaced, the link kept
+        self.target = (Path(os.path.realpath(self.path)) if self.path.is_symlink()
+                       else self.path)
         parent = self.target.parent if str(self.target.parent) else Path(".")
         if not parent.is_dir():
             raise SweepError(f"output {os.fspath(out)!r}: directory {os.fspath(parent)!r} does "
                              "not exist")
+        self.mode = None  # a new directory: 0o777 less the umask (mkdir's)
         if self.target.exists():
-            if not self.target.is_dir():
+            if not self.target.is_dir():  # a file, a device or a FIFO: never replaced
                 raise SweepError(f"output {os.fspath(out)!r} is a file, not a dataset directory")
+            self.mode = stat.S_IMODE(os.stat(self.target).st_mode)  # kept on replace
             foreign = [p.name for p in self.target.iterdir() if not _PART.match(p.name)]
             if foreign:
                 raise SweepError(f"output {os.fspath(out)!r} holds files that are not parts of a "
                                  f"sweep dataset ({foreign[:3]}): refusing to replace it")
         self.tmp = parent / f".{self.target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
         self.tmp.mkdir()
+        if self.mode is not None:
+            os.chmod(self.tmp, self.mode)
         self.rows = 0
         self.parts = 0
 
@@ -116,7 +125,7 @@ class Dataset:
         os.replace(self.tmp, self.target)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-        return os.fspath(self.target) + os.sep
+        return os.fspath(self.path) + os.sep
 
     def abort(self, keep_parts: int) -> str | None:
         """Keep parts ``0..keep_parts-1`` as ``<out>.partial/``; ``None`` if no rows are kept.
@@ -140,10 +149,16 @@ class Dataset:
         if self.rows == 0:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return None
-        partial = Path(partial_path(self.target))
+        named = Path(partial_path(self.path))
+        partial = Path(os.path.realpath(named)) if named.is_symlink() else named
+        if partial.exists() and not (partial.is_dir() or partial.is_file()):
+            # a device or FIFO is never replaced
+            raise SweepError(f"cannot keep the parts solved in {os.fspath(named)!r}: it is "
+                             "a device or FIFO")
         if partial.is_dir():
+            os.chmod(self.tmp, stat.S_IMODE(os.stat(partial).st_mode))  # its mode kept
             shutil.rmtree(partial)
         elif partial.exists():
             partial.unlink()
         os.replace(self.tmp, partial)
-        return os.fspath(partial) + os.sep
+        return os.fspath(named) + os.sep

@@ -1,8 +1,10 @@
 """Atomic table writers: CSV (stdlib, or pyarrow when installed) and Parquet (pyarrow).
 
 A writer to a file writes to a temporary file beside the target (same
-directory, so the rename is atomic) and touches the target only in
-:meth:`TableWriter.commit`, which renames the finished file into place.
+directory, so the rename is atomic; :mod:`footqp._atomic`: a symlink is written
+through, a device or FIFO written into, a replaced file keeps its mode) and
+touches the target only in :meth:`TableWriter.commit`, which renames the
+finished file into place.
 :meth:`TableWriter.abort` keeps what was written as ``<out>.partial`` (a valid,
 closed file: a Parquet footer is written) or removes the temporary file when
 nothing was written.  CSV to stdout is streamed (no file to protect).
@@ -18,13 +20,14 @@ from __future__ import annotations
 import csv
 import json
 import os
-import secrets
+import stat
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import AtomicFile, resolve_output
 from .columns import CATEGORICAL_COLUMNS, unit_of
 from .errors import SweepError
 from .tables import PARQUET_HINT
@@ -91,30 +94,16 @@ def _have_pyarrow() -> bool:
 
 
 def check_target(out) -> Path:
-    """An output path that can be written: its directory exists, it is not a directory."""
-    path = Path(os.fspath(out))
-    if path.is_dir():
-        raise SweepError(f"output {os.fspath(out)!r} is a directory")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise SweepError(f"output {os.fspath(out)!r}: directory {os.fspath(parent)!r} does "
-                         "not exist")
+    """An output path that can be written (:func:`footqp._atomic.resolve_output`: not a
+    directory, its directory exists and is writable); a symlink is written through."""
+    target, st = resolve_output(out, error=SweepError)
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        return target  # a device or FIFO: written into
+    parent = target.parent if str(target.parent) else Path(".")
     if not os.access(parent, os.W_OK):
         raise SweepError(f"output {os.fspath(out)!r}: directory {os.fspath(parent)!r} is not "
                          "writable")
-    return path
-
-
-def _open_temp(path: Path):
-    """A new file beside ``path`` (created exclusively, mode 0666 less the umask)."""
-    for _ in range(100):
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        except FileExistsError:  # pragma: no cover - 32 random bits
-            continue
-        return tmp, os.fdopen(fd, "wb")
-    raise SweepError(f"cannot create a temporary file beside {os.fspath(path)!r}")
+    return target
 
 
 class TableWriter:
@@ -141,8 +130,10 @@ class TableWriter:
         self.names = list(names)
         self.fmt = fmt
         self.rows = 0
-        self.target = None if out is None else check_target(out)
-        self.tmp: Path | None = None
+        self.target = None if out is None else Path(os.fspath(out))
+        if out is not None:
+            check_target(out)
+        self._file: AtomicFile | None = None
         self._fh = None
         self._w = None
         self._done = False
@@ -157,7 +148,7 @@ class TableWriter:
                 raise ImportError(PARQUET_HINT) from exc
             self._pa = pa
             self.schema = self._schema(pa, metadata)
-            self.tmp, self._fh = _open_temp(self.target)
+            self._fh = self._open()
             try:
                 self._w = pq.ParquetWriter(self._fh, self.schema, **parquet_options(self.names))
             except BaseException:
@@ -172,7 +163,7 @@ class TableWriter:
             sys.stdout.flush()
             self._sink = sys.stdout.buffer
         else:
-            self.tmp, self._fh = _open_temp(self.target)
+            self._fh = self._open()
             self._sink = self._fh
         # the header by hand: unquoted on every pyarrow version, the same for both engines
         self._sink.write((",".join(self.names) + "\n").encode())
@@ -186,6 +177,16 @@ class TableWriter:
                 self._sink, self.schema,
                 write_options=pcsv.WriteOptions(include_header=False, quoting_style="none"),
             )
+
+    def _open(self):
+        """The temporary file beside the target (:mod:`footqp._atomic`)."""
+        self._file = AtomicFile(self.target, error=SweepError)
+        return self._file.open()
+
+    @property
+    def tmp(self) -> Path | None:
+        """The temporary file being written (``None``: stdout, a device, or finished)."""
+        return None if self._file is None else self._file.tmp
 
     def _schema(self, pa, metadata):
         return parquet_schema(self.names, metadata)
@@ -229,58 +230,61 @@ class TableWriter:
 
     # ------------------------------------------------------------------ finish
     def _close(self) -> None:
+        """Close the table (a Parquet footer); the file itself is finished by _file."""
         if self._done:
             return
         self._done = True
-        try:
-            if self._w is not None:
-                self._w.close()
-        finally:
-            if self._fh is not None:
-                self._fh.flush()
-                os.fsync(self._fh.fileno())
-                self._fh.close()
-            else:
-                sys.stdout.flush()
+        if self._w is not None:
+            self._w.close()
+        if self._file is None:
+            sys.stdout.flush()
 
     def commit(self) -> str | None:
-        """Finish the table and rename it into place; returns the target (``None``: stdout)."""
-        self._close()
-        if self.tmp is None:
-            return None
-        os.replace(self.tmp, self.target)
-        self.tmp = None
-        return os.fspath(self.target)
+        """Finish the table and rename it into place; returns the target (``None``: stdout).
 
-    def abort(self) -> str | None:
-        """Finish what was written: keep it as ``<out>.partial`` if any row was written.
-
-        Returns the partial file, or ``None`` (nothing kept, or stdout).
+        A symlink is written through (its target replaced), a device or FIFO written
+        into, a replaced file keeps its mode (:mod:`footqp._atomic`).
         """
         try:
             self._close()
         except BaseException:
             self._discard()
             raise
-        if self.tmp is None:
+        if self._file is None:
+            return None
+        self._file.commit()
+        self._file = None
+        return os.fspath(self.target)
+
+    def abort(self) -> str | None:
+        """Finish what was written: keep it as ``<out>.partial`` if any row was written.
+
+        Returns the partial file, or ``None`` (nothing kept, stdout, or a device: the
+        rows went into it).
+        """
+        try:
+            self._close()
+        except BaseException:
+            self._discard()
+            raise
+        if self._file is None:
+            return None
+        if self._file.device:  # the rows went into it: nothing to keep
+            self._file.commit()
+            self._file = None
             return None
         if self.rows == 0:
             self._discard()
             return None
         partial = partial_path(self.target)
-        os.replace(self.tmp, partial)
-        self.tmp = None
+        self._file.keep_as(partial)
+        self._file = None
         return partial
 
     def _discard(self) -> None:
-        if self._fh is not None and not self._fh.closed:
-            self._fh.close()
-        if self.tmp is not None:
-            try:
-                os.unlink(self.tmp)
-            except FileNotFoundError:  # pragma: no cover
-                pass
-            self.tmp = None
+        if self._file is not None:
+            self._file.discard()
+            self._file = None
 
 
 _NEEDS_QUOTES = frozenset(',"\n\r')
