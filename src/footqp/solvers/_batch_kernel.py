@@ -1,4 +1,5 @@
-"""The compiled inner loop of :func:`footqp.solvers.batch.solve_batch` (numba).
+"""The compiled inner loops of :func:`footqp.solvers.batch.solve_batch` and
+:func:`footqp.solvers.batch.solve_family` (numba).
 
 One primal-dual active-set iteration per QP, row after row, on the fixed-size
 masked KKT system of :mod:`.batch` (an active bound's, or an inactive
@@ -13,9 +14,15 @@ system, chosen by the caller:
 * otherwise (a Hessian per row): Gaussian elimination with partial pivoting of
   the masked system.
 
-The kernel only proposes ``x, y, z`` and the active set; the caller certifies
-every row on the returned data with :func:`footqp.solvers.batch.kkt_residual_max`
-(numpy) and hands rows that did not settle to the single-QP method.
+:func:`family_rows` is the same iteration for a family of Hessians (one per row,
+built in the kernel from the row's parameters, never stacked), each checked by the
+determinacy rule before it is solved.
+
+The kernels propose ``x, y, z`` and the active set, and prepare a settled row's
+point for the certificate (``x``, ``z`` clipped at 0, ``g = P x + q``, ``w``);
+the caller certifies every row on the returned data with
+:func:`footqp.solvers.batch.kkt_residual_max` and hands rows that did not settle
+to the single-QP method.
 
 Compiled on first use and cached on disk (``cache=True``, in ``__pycache__``);
 ``python benchmarks/bench_batch.py`` reports the first-call compile time.
