@@ -308,7 +308,8 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
     s = n + me + mi
     mz = Z.shape[1]
     P = np.empty((n, n))
-    T = np.empty((n, mz))
+    Pt = np.empty((n, n))
+    Tt = np.empty((mz, n))
     R = np.empty((mz, mz))
     nz = np.zeros((mz, n), np.int64)  # the non-zero rows of each column of Z
     count = np.zeros(mz, np.int64)
@@ -341,7 +342,7 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
         for i in range(1, n):
             scale = max(scale, P[i, i])
         shift = threshold * scale if scale > 0 else 0.0
-        if not reduced_pd_sparse(P, Z, nz, count, shift, T, R) or not scale > 0:
+        if not reduced_pd_sparse(P, Z, nz, count, shift, Pt, Tt, R) or not scale > 0:
             return k
         t = _sign_tolerance(q, b, h, k)
         status[k] = UNSETTLED

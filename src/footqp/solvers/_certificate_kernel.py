@@ -131,26 +131,32 @@ def reduced_positive_definite(P, Z, shift, out):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def reduced_pd_sparse(P, Z, nz, count, shift, T, R):  # pragma: no cover
+def reduced_pd_sparse(P, Z, nz, count, shift, Pt, Tt, R):  # pragma: no cover
     """:func:`reduced_pd_one` skipping the exact zeros of ``Z`` (``nz[c, :count[c]]``:
     the rows of column ``c`` that are not 0, increasing).  The same sums in the same
     order without their ``0 * value`` terms, so the same verdict for a finite ``P``
-    (the force row's basis is 25 non-zeros of 90)."""
+    (the force row's basis is 25 non-zeros of 90).  Work arrays: ``Pt`` ``(n, n)``,
+    ``Tt`` ``(m, n)`` (``P'`` and ``(P Z)'``, so the inner loops run along rows) and
+    ``R`` ``(m, m)``."""
     n = P.shape[0]
     m = Z.shape[1]
     for i in range(n):
-        for c in range(m):
-            acc = 0.0
-            for e in range(count[c]):
-                j = nz[c, e]
-                acc += P[i, j] * Z[j, c]
-            T[i, c] = acc
-    for r in range(m):
+        for j in range(n):
+            Pt[j, i] = P[i, j]
+    for c in range(m):  # Tt[c, i] = sum_j P[i, j] Z[j, c], j increasing
+        for i in range(n):
+            Tt[c, i] = 0.0
+        for e in range(count[c]):
+            j = nz[c, e]
+            zjc = Z[j, c]
+            for i in range(n):
+                Tt[c, i] += Pt[j, i] * zjc
+    for r in range(m):  # R[r, c] = sum_i Z[i, r] T[i, c], i increasing
         for c in range(r + 1):
             acc = 0.0
             for e in range(count[r]):
                 i = nz[r, e]
-                acc += Z[i, r] * T[i, c]
+                acc += Z[i, r] * Tt[c, i]
             R[r, c] = acc
     for j in range(m):
         d = R[j, j] - shift
