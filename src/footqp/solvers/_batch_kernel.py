@@ -353,6 +353,7 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
                     idx[f] = i
                     rhs[f] = -q[k, i]
                     f += 1
+            fx = f
             for i in range(me):
                 idx[f] = n + i
                 rhs[f] = b[k, i]
@@ -373,20 +374,17 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
                 sol[i] = 0.0
             for r in range(f):
                 sol[idx[r]] = rhs[r]
-            for j in range(n):  # q + P sol + A'y + G'z, summed in that order
-                grad[j] = q[k, j]
-            for i in range(n):
-                si = sol[i]
-                for j in range(n):
-                    grad[j] += P[j, i] * si
-            for i in range(me):
-                si = sol[n + i]
-                for j in range(n):
-                    grad[j] += A[i, j] * si
-            for i in range(mi):
-                si = sol[n + me + i]
-                for j in range(n):
-                    grad[j] += G[i, j] * si
+            for j in range(n):  # q + P sol + A'y + G'z, where a bound is active (only
+                if not bounds[k, j]:  # there is it read); sol's masked zeros skipped
+                    continue
+                acc = q[k, j]
+                for r in range(fx):
+                    acc += P[j, idx[r]] * sol[idx[r]]
+                for i in range(me):
+                    acc += A[i, j] * sol[n + i]
+                for i in range(mi):
+                    acc += G[i, j] * sol[n + me + i]
+                grad[j] = acc
             finite = True
             for i in range(s):
                 if not np.isfinite(sol[i]):
