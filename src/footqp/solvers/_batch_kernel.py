@@ -188,7 +188,9 @@ def active_set_rows(P, A, G, q, b, h, rows, bounds, ineq, use_maps, maps, slot, 
                     break
                 M = maps[m]
                 # rows of M scaled by the right-hand side (zero on the active set's
-                # masked entries), accumulated along M's contiguous rows
+                # masked entries), accumulated along M's contiguous rows; the gradient
+                # only when a bound is active (only there is it read)
+                any_bound = code & ((1 << n) - 1) != 0
                 for j in range(s):
                     sol[j] = 0.0
                 for j in range(n):
@@ -198,8 +200,9 @@ def active_set_rows(P, A, G, q, b, h, rows, bounds, ineq, use_maps, maps, slot, 
                     if r != 0.0:
                         for j in range(s):
                             sol[j] += r * M[i, j]
-                        for j in range(n):
-                            grad[j] += r * M[i, s + j]
+                        if any_bound:
+                            for j in range(n):
+                                grad[j] += r * M[i, s + j]
                 for j in range(n):
                     grad[j] += q[k, j]
             else:
