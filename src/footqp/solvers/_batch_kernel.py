@@ -68,9 +68,9 @@ def _lu_solve(K, rhs, s):
             tmp = rhs[c]
             rhs[c] = rhs[piv]
             rhs[piv] = tmp
-        d = 1.0 / K[c, c]  # one division a column, not one a row
+        d = K[c, c]
         for r in range(c + 1, s):
-            f = K[r, c] * d
+            f = K[r, c] / d
             if f != 0.0:
                 for j in range(c + 1, s):
                     K[r, j] -= f * K[c, j]
