@@ -6,7 +6,12 @@ whole batch (one joint term per joint, scaled by each case's alpha), the ray
 angles, aponeurosis terms and floor tilt per case, and the QPs are solved by
 :func:`footqp.solvers.batch.solve_batch`, in chunks so memory stays bounded.
 When every case shares heel height and alpha (the foot is fixed, only beta and
-the heel share or moment vary) the KKT inverses are cached per active set.
+the heel share or moment vary) the KKT inverses are cached per active set.  When
+each case has its own foot (one alpha for all joints, ``"paper"`` kinematics) the
+Hessians are never stacked: :func:`footqp.solvers.batch.solve_family` builds each
+row's (the arithmetic of :func:`footqp.assembly.case_hessians`), applies the
+determinacy rule of :func:`footqp.formulation.determinate` and solves it in one
+compiled pass.
 
 Every answer carries its KKT residual; an answer above ``tolerance`` is an
 error, never a number.
