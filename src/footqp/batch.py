@@ -384,6 +384,7 @@ def iter_solve_many(
             r0 = np.zeros(m)
 
         theta = ray_angles(params, h)
+        cos_theta = None
         support = None
         if offsets is not None:
             support = np.asarray(offsets[sl], float)
@@ -445,9 +446,10 @@ def iter_solve_many(
         elif a.ndim == 1 and kinematics == "paper" and jac_inputs is None:
             # a Hessian per row, never stacked: assembled (case_hessians' arithmetic),
             # checked (formulation.determinate's rule) and solved row by row, compiled
+            cos_theta = np.cos(theta)  # kept for the moment arms below
             res, bad_row = solve_family(
                 terms.units_sum[100:], terms.bone_flat[100:], terms.inv_stiffness_diag,
-                np.deg2rad(a), _ray_scale(np.cos(theta)), _null_basis(A[0]),
+                np.deg2rad(a), _ray_scale(cos_theta), _null_basis(A[0]),
                 DETERMINACY_THRESHOLD, q, A, b, G, hh)
             if res is None:
                 raise IndeterminateError(f"row {start + bad_row}: {INDETERMINATE_MESSAGE}")
@@ -470,7 +472,12 @@ def iter_solve_many(
             heel_gap = res.z[:, 0].copy()
         else:
             R0 = r0.copy()
-            arms = moment_arms(params, theta) if h.any() else x0  # heel down: d_j = x_0j
+            if not h.any():  # heel down: d_j = x_0j
+                arms = x0
+            elif cos_theta is not None:  # moment_arms(params, theta), its cosines reused
+                arms = terms.head_x * cos_theta - terms.talus_y * np.sin(theta)
+            else:
+                arms = moment_arms(params, theta)
             M = np.einsum("nj,nj->n", np.broadcast_to(arms, R.shape), R) + xR * R0
             heel_gap = np.full(m, np.nan)
         jac = None
