@@ -21,6 +21,7 @@ Run ``python examples/offload_fifth_metatarsal.py [--plot FILE.png]``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -153,7 +154,9 @@ def _plot(params, z, sol, base, path):
         # footqp's atomic writer: a temporary file beside the target, renamed on success
         # (a symlink written through, a device written into, a replaced file keeps its mode)
         with atomic_output(path, "wb") as fh:
-            fig.savefig(fh, dpi=120, format="png")
+            # the format from the suffix, as savefig(path) chose it (PNG by default)
+            fig.savefig(fh, dpi=120, format=str(path).rpartition(".")[2].lower()
+                        if "." in os.path.basename(str(path)) else "png")
     finally:
         plt.close(fig)
 
