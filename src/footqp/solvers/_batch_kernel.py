@@ -83,7 +83,7 @@ def _lu_solve(K, rhs, s):
     return True
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _sign_tolerance(q, b, h, k):
     """``1e-13 * max(1, |q_k|, |b_k|, |h_k|)``: row ``k``'s own sign tolerance (so an
     answer does not depend on its batch-mates)."""
@@ -97,7 +97,7 @@ def _sign_tolerance(q, b, h, k):
     return 1e-13 * max(1.0, big)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _finish_row(k, P, A, G, q, x, y, z, bounds, g, w, clipped, grad):
     """Row ``k``'s returned point as the certificate checks it: ``x`` and ``z`` clipped
     at 0 (``clipped[k]`` how far below 0 ``x`` was), ``g = P x + q`` and the bound
@@ -190,7 +190,7 @@ def active_set_rows(P, A, G, q, b, h, rows, bounds, ineq, use_maps, maps, slot, 
                 # rows of M scaled by the right-hand side (zero on the active set's
                 # masked entries), accumulated along M's contiguous rows; the gradient
                 # only when a bound is active (only there is it read)
-                any_bound = code & ((1 << n) - 1) != 0
+                any_bound = (code & ((1 << n) - 1)) != 0
                 for j in range(s):
                     sol[j] = 0.0
                 for j in range(n):
