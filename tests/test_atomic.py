@@ -356,3 +356,21 @@ def test_text_mode_writes_the_encoding(tmp_path):
     with pytest.raises(ValueError, match="mode"):
         with _atomic.atomic_output(path, "a"):
             pass  # pragma: no cover
+
+
+def test_dask_blocks_ship_text_columns_as_codes_and_unpack_exactly():
+    from footqp.sweep.dataset import pack_block, unpack_block
+
+    text = np.array(["flexible", "rigid", "flexible", "rigid", "rigid"], dtype=object)
+    odd = np.array(["paper", np.nan, None, "paper", 1.5], dtype=object)  # not all str
+    many = np.array([f"v{i}" for i in range(300)], dtype=object)  # too many values
+    block = {"beta_deg": np.arange(5.0), "metatarsals": text, "kinematics": odd,
+             "many": many}
+    packed = pack_block(block)
+    assert packed["metatarsals"].codes.dtype == np.uint8
+    assert packed["kinematics"] is odd and packed["many"] is many
+    back = unpack_block(packed)
+    assert back["metatarsals"].dtype == object
+    assert back["metatarsals"].tolist() == text.tolist()
+    assert back["beta_deg"] is block["beta_deg"]
+    assert unpack_block(block) == block

@@ -23,6 +23,7 @@ import secrets
 import shutil
 import stat
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from .errors import SweepError
 from .tables import PARQUET_HINT
 from .writers import arrow_table, parquet_options, parquet_schema, partial_path
 
-__all__ = ["Dataset", "is_dataset_target", "solve_and_write"]
+__all__ = ["Dataset", "is_dataset_target", "pack_block", "solve_and_write", "unpack_block"]
 
 _PART = re.compile(r"^part-(\d{6})\.parquet$")
 
@@ -63,6 +64,42 @@ def write_part(folder: str, index: int, names, metadata, columns) -> int:
     return table.num_rows
 
 
+class _Packed(NamedTuple):
+    """A text column of a task's block: its distinct values and a code per row."""
+
+    values: list
+    codes: np.ndarray
+
+
+def pack_block(block: dict) -> dict:
+    """A block as a Dask task ships it: each text column as codes into its values.
+
+    Pickling an object array of 65,536 strings costs ~0.08 s per column, and the
+    three categoricals made each task's round trip 0.26 s instead of 0.02 s (more than
+    solving the block); codes pickle as one buffer.  Only columns of plain ``str``
+    values are packed (exact equality), the others travel as they are;
+    :func:`unpack_block` restores the same object arrays.
+    """
+    out = {}
+    for k, v in block.items():
+        if isinstance(v, np.ndarray) and v.dtype == object and v.ndim == 1:
+            values = list(dict.fromkeys(v.tolist()))
+            if len(values) <= 255 and all(type(x) is str for x in values):
+                codes = np.zeros(v.size, dtype=np.uint8)
+                for i, x in enumerate(values[1:], 1):
+                    codes[v == x] = i
+                out[k] = _Packed(values, codes)
+                continue
+        out[k] = v
+    return out
+
+
+def unpack_block(block: dict) -> dict:
+    """The block :func:`pack_block` packed, text columns as object arrays again."""
+    return {k: (np.array(v.values, dtype=object)[v.codes] if isinstance(v, _Packed) else v)
+            for k, v in block.items()}
+
+
 def solve_and_write(params, block, start, joint_columns, folder, index, names, metadata,
                     keep_columns=()):
     """Solve one block and write its solved rows as part ``index`` (a Dask task).
@@ -72,6 +109,7 @@ def solve_and_write(params, block, start, joint_columns, folder, index, names, m
     """
     from .blocks import solve_block
 
+    block = unpack_block(block)  # a no-op on a plain block (the serial path)
     res, n_ok, err, counts = solve_block(params, block, start, joint_columns)
     cols = {k: v[:n_ok] for k, v in block.items()}
     cols.update(res)

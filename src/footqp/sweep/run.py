@@ -27,7 +27,7 @@ from ..parameters import N_RAYS, FootParameters
 from .blocks import Source, row_exception, solve_block
 from .columns import CATEGORICAL_COLUMNS, NUMERIC_COLUMNS, is_joint_column, result_columns
 from .dask_ import check_scheduler, check_workers, dask_client, run_distributed
-from .dataset import Dataset, is_dataset_target, solve_and_write
+from .dataset import Dataset, is_dataset_target, pack_block, solve_and_write
 from .errors import SweepError, SweepInterrupted
 from .tables import PARQUET_HINT, table_format
 from .writers import TableWriter, check_target, partial_path
@@ -370,8 +370,10 @@ def run_sweep(
             if dataset:
                 kept_cols = keep_names if keep is not None else ()
                 task, sink = solve_and_write, emit_part
-                items = ((i, (block, start, source.joint_columns, writer.folder, i, names,
-                              metadata, kept_cols))
+                ship = (pack_block if scheduler is not None or workers is not None
+                        else lambda b: b)  # text columns as codes to a worker
+                items = ((i, (ship(block), start, source.joint_columns, writer.folder, i,
+                              names, metadata, kept_cols))
                          for i, (start, block) in enumerate(_blocks(source, int(chunk_size))))
             else:
                 task, sink = solve_block, emit
