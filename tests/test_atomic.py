@@ -374,3 +374,25 @@ def test_dask_blocks_ship_text_columns_as_codes_and_unpack_exactly():
     assert back["metatarsals"].tolist() == text.tolist()
     assert back["beta_deg"] is block["beta_deg"]
     assert unpack_block(block) == block
+
+
+def test_dataset_parts_are_flushed_before_the_folder_is_published(tmp_path, monkeypatch):
+    """Parts are written without an fsync each; all of them are flushed before the rename."""
+    pytest.importorskip("pyarrow.parquet")
+    import footqp.sweep.dataset as ds
+
+    events = []
+    monkeypatch.setattr(ds, "fsync_file", lambda p: events.append(("fsync", Path(p).name)))
+    replace = os.replace
+
+    def recording_replace(src, dst):
+        if Path(dst).name == "ds":
+            events.append(("publish", sorted(p.name for p in Path(src).iterdir())))
+        return replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", recording_replace)
+    run_sweep(PARAMS, {"beta_deg": np.arange(5.0), "alpha_deg": 10.0},
+              out=f"{tmp_path / 'ds'}/", progress=False, chunk_size=2)
+    parts = [f"part-{i:06d}.parquet" for i in range(3)]
+    assert events[-1] == ("publish", parts)
+    assert sorted(events[:-1]) == [("fsync", p) for p in parts]

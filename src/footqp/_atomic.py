@@ -34,7 +34,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["AtomicFile", "atomic_output", "resolve_output"]
+__all__ = ["AtomicFile", "atomic_output", "fsync_dir", "fsync_file", "resolve_output"]
 
 ErrorFactory = Callable[[str], BaseException]
 
@@ -90,7 +90,7 @@ def resolve_output(path, *, error: ErrorFactory | None = None,
     return target, st
 
 
-def _fsync_dir(folder: Path) -> None:
+def fsync_dir(folder) -> None:
     """Make a rename durable (best effort: not every file system allows it)."""
     with contextlib.suppress(OSError):
         fd = os.open(folder, os.O_RDONLY)
@@ -98,6 +98,15 @@ def _fsync_dir(folder: Path) -> None:
             os.fsync(fd)
         finally:
             os.close(fd)
+
+
+def fsync_file(path) -> None:
+    """Flush a file already written (and closed) to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _new_temp(beside: Path, error: ErrorFactory | None, requested) -> tuple[Path, int]:
@@ -127,6 +136,10 @@ class AtomicFile:
         Turns a message into the exception to raise (default: ``OSError``).
     make_parents
         Create the target's missing directories.
+    fsync
+        Flush the data to disk before the rename (default).  ``False`` only where
+        the caller fsyncs before publishing, e.g. the parts of a sweep dataset,
+        renamed inside a private directory that is itself the published name.
 
     Attributes
     ----------
@@ -140,9 +153,11 @@ class AtomicFile:
         The temporary file while it exists.
     """
 
-    def __init__(self, path, *, error: ErrorFactory | None = None, make_parents: bool = False):
+    def __init__(self, path, *, error: ErrorFactory | None = None, make_parents: bool = False,
+                 fsync: bool = True):
         self.path = Path(os.fspath(path))
         self.error = error
+        self.fsync = fsync
         self.target, st = resolve_output(self.path, error=error, make_parents=make_parents)
         self.device = st is not None and not stat.S_ISREG(st.st_mode)
         self.tmp: Path | None = None
@@ -169,7 +184,7 @@ class AtomicFile:
             return
         try:
             fh.flush()
-            if not self.device:
+            if self.fsync and not self.device:
                 os.fsync(fh.fileno())
         finally:
             fh.close()
@@ -181,7 +196,7 @@ class AtomicFile:
         try:
             self._finish()
             if self.tmp is not None:
-                _rename(self.tmp, self.target)
+                _rename(self.tmp, self.target, durable=self.fsync)
                 self.tmp = None
         except OSError as exc:
             self.discard()
@@ -231,7 +246,7 @@ class AtomicFile:
             self.tmp = None
 
 
-def _rename(tmp: Path, target: Path) -> None:
+def _rename(tmp: Path, target: Path, durable: bool = True) -> None:
     """``os.replace`` keeping an existing target's mode, then fsync the directory."""
     try:
         mode = stat.S_IMODE(os.stat(target).st_mode)
@@ -240,7 +255,8 @@ def _rename(tmp: Path, target: Path) -> None:
     if mode is not None:
         os.chmod(tmp, mode)  # the target's own mode, whatever the umask
     os.replace(tmp, target)
-    _fsync_dir(target.parent if str(target.parent) else Path("."))
+    if durable:
+        fsync_dir(target.parent if str(target.parent) else Path("."))
 
 
 def _move(tmp: Path, dest: Path) -> None:
@@ -270,7 +286,7 @@ def _move(tmp: Path, dest: Path) -> None:
 @contextlib.contextmanager
 def atomic_output(path, mode: str = "wb", *, encoding: str | None = "utf-8",
                   newline: str | None = None, error: ErrorFactory | None = None,
-                  make_parents: bool = False) -> Iterator[IO]:
+                  make_parents: bool = False, fsync: bool = True) -> Iterator[IO]:
     """Write ``path`` atomically: ``with atomic_output(p, "w") as fh: fh.write(text)``.
 
     ``mode`` is ``"wb"`` (a binary file) or ``"w"`` (text, ``encoding``,
@@ -280,7 +296,7 @@ def atomic_output(path, mode: str = "wb", *, encoding: str | None = "utf-8",
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"mode {mode!r}: must be 'w' or 'wb'")
-    af = AtomicFile(path, error=error, make_parents=make_parents)
+    af = AtomicFile(path, error=error, make_parents=make_parents, fsync=fsync)
     raw = af.open()
     fh = (raw if mode == "wb"
           else io.TextIOWrapper(raw, encoding=encoding, newline=newline, write_through=True))

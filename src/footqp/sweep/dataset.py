@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._atomic import atomic_output
+from .._atomic import atomic_output, fsync_dir, fsync_file
 from .errors import SweepError
 from .tables import PARQUET_HINT
 from .writers import arrow_table, parquet_options, parquet_schema, partial_path
@@ -58,8 +58,10 @@ def write_part(folder: str, index: int, names, metadata, columns) -> int:
     schema = parquet_schema(names, metadata)
     table = arrow_table(schema, columns)
     # atomic (footqp._atomic): a part appears whole or not at all; after an abort moved
-    # the folder away, the temporary file's directory is gone and nothing is written
-    with atomic_output(os.path.join(folder, part_name(index))) as fh:
+    # the folder away, the temporary file's directory is gone and nothing is written.
+    # No fsync here: the parts are flushed once, before the folder is published
+    # (Dataset._sync; an fsync per part right after writing it cost 0.5 s per 10^6 rows)
+    with atomic_output(os.path.join(folder, part_name(index)), fsync=False) as fh:
         pq.write_table(table, fh, **parquet_options(names))
     return table.num_rows
 
@@ -154,13 +156,22 @@ class Dataset:
     def folder(self) -> str:
         return os.fspath(self.tmp)
 
+    def _sync(self) -> None:
+        """Flush every part and the folder to disk before the folder is renamed."""
+        for p in self.tmp.iterdir():
+            if _PART.match(p.name):
+                fsync_file(p)
+        fsync_dir(self.tmp)
+
     def commit(self) -> str:
         """Put the finished dataset in place of ``out`` (an old one is removed after)."""
+        self._sync()
         old = None
         if self.target.exists():
             old = self.target.with_name(f".{self.target.name}.{secrets.token_hex(4)}.old")
             os.replace(self.target, old)
         os.replace(self.tmp, self.target)
+        fsync_dir(self.target.parent if str(self.target.parent) else Path("."))
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
         return os.fspath(self.path) + os.sep
@@ -187,6 +198,7 @@ class Dataset:
         if self.rows == 0:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return None
+        self._sync()
         named = Path(partial_path(self.path))
         partial = Path(os.path.realpath(named)) if named.is_symlink() else named
         if partial.exists() and not (partial.is_dir() or partial.is_file()):
