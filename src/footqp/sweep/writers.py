@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import stat
 import sys
@@ -291,8 +292,39 @@ _NEEDS_QUOTES = frozenset(',"\n\r')
 
 
 def _format_floats(v: np.ndarray) -> list[str]:
-    """Shortest round-trip text of each value (``repr``, as Python reads it back); NaN -> ''."""
-    return ["" if x != x else repr(x) for x in v.tolist()]
+    """The text pyarrow's CSV writer gives each value; NaN -> ''.
+
+    The same file whatever is installed: the shortest digits that read back exactly
+    (``repr``'s), written plainly for decimal exponents -6..9 (``10``, ``0.0000015``)
+    and as ``1.5e-7`` / ``1e+10`` outside them, as pyarrow (double-conversion's shortest
+    form) writes them.
+    """
+    return ["" if x != x else _float_text(x) for x in v.tolist()]
+
+
+def _float_text(x: float) -> str:
+    if x == 0.0:
+        return "-0" if math.copysign(1.0, x) < 0 else "0"
+    if x in (math.inf, -math.inf):
+        return "inf" if x > 0 else "-inf"
+    text = repr(x)
+    sign = "-" if text[0] == "-" else ""
+    mant, _, exp = text.lstrip("-").partition("e")
+    whole, _, frac = mant.partition(".")
+    every = whole + frac  # the value is 0.<every> x 10**(len(whole) + exp)
+    digits = every.lstrip("0")
+    # digits before the decimal point; each leading zero moves it one place left
+    point = len(whole) + (int(exp) if exp else 0) - (len(every) - len(digits))
+    digits = digits.rstrip("0")
+    e10 = point - 1  # decimal exponent of the first digit
+    if -6 <= e10 < 10:
+        if point <= 0:
+            return f"{sign}0.{'0' * -point}{digits}"
+        if point >= len(digits):
+            return f"{sign}{digits}{'0' * (point - len(digits))}"
+        return f"{sign}{digits[:point]}.{digits[point:]}"
+    rest = f".{digits[1:]}" if len(digits) > 1 else ""
+    return f"{sign}{digits[0]}{rest}e{'+' if e10 > 0 else '-'}{abs(e10)}"
 
 
 class _StrBuffer:
