@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import io
+import os
 import re
 import shutil
 import subprocess
@@ -165,8 +166,12 @@ def test_markdown_has_the_same_content(report):
         assert len(widths) == 1, block[:2]
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (.ci/run installs it)")
+@pytest.mark.skipif(CHROMIUM is None and not os.environ.get("CI"),
+                    reason="chromium not installed (.ci/run installs it)")
 def test_report_renders_in_headless_chromium(tmp_path, html_text):
+    # under CI (.ci/run installs Debian's chromium) a missing browser is a failure,
+    # never a silent skip
+    assert CHROMIUM is not None, "chromium not found: .ci/run should have installed it"
     import matplotlib.image as mpimg
 
     page = tmp_path / "report.html"
