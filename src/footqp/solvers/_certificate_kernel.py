@@ -81,6 +81,26 @@ def certificate_rows(A, G, b, h, q, x, y, z, w, g, clipped, out,
 
 
 @numba.njit(cache=True, nogil=True)
+def _shifted_cholesky(R, m, shift):  # pragma: no cover
+    """Cholesky of ``R[:m, :m] - shift I`` in place (lower triangle of ``R`` read and
+    written); ``False`` at the first pivot that is not > 0, i.e. not positive definite."""
+    for j in range(m):
+        d = R[j, j] - shift
+        for p in range(j):
+            d -= R[j, p] * R[j, p]
+        if not d > 0.0:
+            return False
+        d = np.sqrt(d)
+        R[j, j] = d
+        for i in range(j + 1, m):
+            s = R[i, j]
+            for p in range(j):
+                s -= R[i, p] * R[j, p]
+            R[i, j] = s / d
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
 def reduced_pd_one(P, Z, shift, T, R):  # pragma: no cover
     """Whether ``Z' P Z - shift I`` is positive definite (Cholesky), for one ``(n, n)``
     ``P``; ``T`` ``(n, m)`` and ``R`` ``(m, m)`` are work arrays.  The one row test of
@@ -103,20 +123,7 @@ def reduced_pd_one(P, Z, shift, T, R):  # pragma: no cover
             zir = Z[i, r]
             for c in range(r + 1):
                 R[r, c] += zir * T[i, c]
-    for j in range(m):
-        d = R[j, j] - shift
-        for p in range(j):
-            d -= R[j, p] * R[j, p]
-        if not d > 0.0:
-            return False
-        d = np.sqrt(d)
-        R[j, j] = d
-        for i in range(j + 1, m):
-            s = R[i, j]
-            for p in range(j):
-                s -= R[i, p] * R[j, p]
-            R[i, j] = s / d
-    return True
+    return _shifted_cholesky(R, m, shift)
 
 
 @numba.njit(cache=True)
@@ -158,17 +165,4 @@ def reduced_pd_sparse(P, Z, nz, count, shift, Pt, Tt, R):  # pragma: no cover
                 i = nz[r, e]
                 acc += Z[i, r] * Tt[c, i]
             R[r, c] = acc
-    for j in range(m):
-        d = R[j, j] - shift
-        for p in range(j):
-            d -= R[j, p] * R[j, p]
-        if not d > 0.0:
-            return False
-        d = np.sqrt(d)
-        R[j, j] = d
-        for i in range(j + 1, m):
-            s = R[i, j]
-            for p in range(j):
-                s -= R[i, p] * R[j, p]
-            R[i, j] = s / d
-    return True
+    return _shifted_cholesky(R, m, shift)
