@@ -8,6 +8,7 @@ import math
 import os
 import platform
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -99,3 +100,24 @@ def md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return lines
+
+
+def per_call_interleaved(fns, *, repeats: int, target_s: float = 0.01,
+                         warmup: int = 50) -> tuple[list[float], list[float]]:
+    """Seconds per call of several functions, timed in blocks interleaved across them (so
+    that a change of machine load hits them alike): (medians, minima) per function."""
+    inner = []
+    for fn in fns:
+        for _ in range(warmup):
+            fn()
+        t0 = time.perf_counter()
+        fn()
+        inner.append(max(1, int(target_s / max(time.perf_counter() - t0, 1e-7))))
+    out = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(inner[k]):
+                fn()
+            out[k].append((time.perf_counter() - t0) / inner[k])
+    return [float(np.median(o)) for o in out], [float(np.min(o)) for o in out]

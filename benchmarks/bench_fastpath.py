@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, machine_header, md_table
+from _common import RESULTS, machine_header, md_table, per_call_interleaved
 
 import footqp
 from footqp.cases import paper_case
@@ -67,27 +67,6 @@ def per_call(fn, *, repeats: int, target_s: float = 0.02, warmup: int = 50) -> f
             fn()
         out.append((time.perf_counter() - t0) / inner)
     return float(np.median(out))
-
-
-def per_call_interleaved(fns, *, repeats: int, target_s: float = 0.01,
-                         warmup: int = 50) -> tuple[list[float], list[float]]:
-    """Like :func:`per_call` for several functions, their blocks interleaved (so that a
-    change of machine load hits them alike): (medians, minima) per function."""
-    inner = []
-    for fn in fns:
-        for _ in range(warmup):
-            fn()
-        t0 = time.perf_counter()
-        fn()
-        inner.append(max(1, int(target_s / max(time.perf_counter() - t0, 1e-7))))
-    out = [[] for _ in fns]
-    for _ in range(repeats):
-        for k, fn in enumerate(fns):
-            t0 = time.perf_counter()
-            for _ in range(inner[k]):
-                fn()
-            out[k].append((time.perf_counter() - t0) / inner[k])
-    return [float(np.median(o)) for o in out], [float(np.min(o)) for o in out]
 
 
 def cvxpy_clarabel(qp):

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, machine_header, md_table
+from _common import RESULTS, machine_header, md_table, per_call_interleaved
 
 import footqp
 from footqp.cases import paper_case
@@ -37,25 +36,6 @@ WRT = ("beta_deg", "heel_height_cm", "alpha_deg", "floor_offset_cm:2",
        "joint_alpha_deg:talonavicular")
 BATCH_WRT = ("beta_deg", "heel_load", "alpha_deg", "floor_offset_cm:2",
              "joint_alpha_deg:talonavicular")
-
-
-def interleaved(fns, *, repeats: int, target_s: float = 0.02, warmup: int = 20):
-    """Median seconds per call of each function, blocks interleaved across functions."""
-    inner = []
-    for fn in fns:
-        for _ in range(warmup):
-            fn()
-        t0 = time.perf_counter()
-        fn()
-        inner.append(max(1, int(target_s / max(time.perf_counter() - t0, 1e-7))))
-    times = [[] for _ in fns]
-    for _ in range(repeats):
-        for k, fn in enumerate(fns):
-            t0 = time.perf_counter()
-            for _ in range(inner[k]):
-                fn()
-            times[k].append((time.perf_counter() - t0) / inner[k])
-    return [float(np.median(t)) for t in times]
 
 
 def main(argv=None) -> int:
@@ -72,13 +52,13 @@ def main(argv=None) -> int:
     for n in (20, 17):
         case = paper_case(n).replace(floor_offset_cm=(0.0, 0.05, 0.0, 0.0, 0.0))
         sol = footqp.solve(params, case)
-        t_solve, t_jac, t_given, t_param = interleaved([
+        t_solve, t_jac, t_given, t_param = per_call_interleaved([
             lambda case=case: footqp.solve(params, case),
             lambda case=case: footqp.jacobian(params, case, WRT),
             lambda case=case, sol=sol: footqp.jacobian(params, case, WRT, solution=sol),
             lambda case=case, sol=sol: footqp.jacobian(params, case, ["params:head_x_cm[2]"],
                                                        solution=sol),
-        ], repeats=args.repeats)
+        ], repeats=args.repeats, target_s=0.02, warmup=20)[0]  # medians
         rows.append([f"case {n} ({case.describe()})", f"{t_solve * 1e6:.0f}",
                      f"{t_jac * 1e6:.0f}", f"{t_jac / t_solve:.2f}x (target <= 3x)",
                      f"{t_given * 1e6:.0f}", f"{t_param * 1e6:.0f}"])
@@ -97,8 +77,8 @@ def main(argv=None) -> int:
 
     many(BATCH_WRT)  # warm-up
     reps = max(3, args.repeats // 6)
-    t_plain, t_jac = interleaved([lambda: many(None), lambda: many(BATCH_WRT)],
-                                 repeats=reps, target_s=0.0, warmup=1)
+    t_plain, t_jac = per_call_interleaved([lambda: many(None), lambda: many(BATCH_WRT)],
+                                          repeats=reps, target_s=0.0, warmup=1)[0]
     lines += ["", f"## (b) solve_many on a fixed foot, N = {N} (beta, heel share vary; "
               f"alpha 2 deg/WL), median of {reps}", ""]
     lines += md_table(["", "seconds", "rows/s"], [
