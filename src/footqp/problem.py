@@ -316,7 +316,7 @@ class KKTResiduals:
     """The KKT certificate of a point: scale-invariant (relative) residuals.
 
     For ``(x, y, z, w)`` of ``min 1/2 x'Px + q'x, Ax = b, Gx <= h, x >= lb`` the two
-    scales are (infinity norms, ``|G_j|`` the norm of row ``j`` of ``G``)::
+    scales are (infinity norms; ``|G_j|`` the largest entry of row ``j`` of ``G``)::
 
         primal_scale = max(|b|, |h|, |lb|, |x|, |Ax|, |Gx|)
         dual_scale   = max(s_g, min(max(|A'y|, |G'z|, |w|), 1e3 s_g)),
