@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 import footqp
-from footqp._atomic import atomic_output
+from footqp.plotting import save_figure
 from footqp.problem import QuadraticProgram, kkt_residuals
 from footqp.solvers.polish import polish
 
@@ -125,10 +125,7 @@ def _plot(results, path) -> None:
     np.atleast_1d(axes)[0].legend(fontsize=8)
     fig.tight_layout()
     try:
-        # footqp's atomic writer: a temporary file beside the target, renamed on success
-        # (a symlink written through, a device written into, a replaced file keeps its mode)
-        with atomic_output(path, "wb") as fh:
-            fig.savefig(fh, dpi=120, format="png")
+        save_figure(fig, path, format="png")  # atomic (footqp._atomic)
     finally:
         plt.close(fig)
 

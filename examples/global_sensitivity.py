@@ -32,7 +32,7 @@ import sys
 import numpy as np
 
 import footqp
-from footqp._atomic import atomic_output
+from footqp.plotting import save_figure
 
 FOOT_INPUTS = {  # name: (low, high) factor on the parameter set's value
     "E_p": (0.5, 1.5),
@@ -148,10 +148,7 @@ def _plot(out, names, path) -> None:
     ax.legend(fontsize=8, ncol=5)
     fig.tight_layout()
     try:
-        # footqp's atomic writer: a temporary file beside the target, renamed on success
-        # (a symlink written through, a device written into, a replaced file keeps its mode)
-        with atomic_output(path, "wb") as fh:
-            fig.savefig(fh, dpi=120, format="png")
+        save_figure(fig, path, format="png")  # atomic (footqp._atomic)
     finally:
         plt.close(fig)
 

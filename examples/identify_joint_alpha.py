@@ -23,13 +23,12 @@ Run ``python examples/identify_joint_alpha.py [--plot FILE.png] [--seed N]``.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 import numpy as np
 
 import footqp
-from footqp._atomic import atomic_output
+from footqp.plotting import save_figure
 
 #: Standard deviation of the measured head loads (fraction of W).
 NOISE = 0.002
@@ -145,12 +144,7 @@ def _plot(names, truth, alpha, se, sv, path):
     ax2.set(xlabel="index", ylabel="singular value", title="dR / d log(alpha)")
     fig.tight_layout()
     try:
-        # footqp's atomic writer: a temporary file beside the target, renamed on success
-        # (a symlink written through, a device written into, a replaced file keeps its mode)
-        with atomic_output(path, "wb") as fh:
-            # the format from the suffix, as savefig(path) chose it (PNG by default)
-            fig.savefig(fh, dpi=120, format=str(path).rpartition(".")[2].lower()
-                        if "." in os.path.basename(str(path)) else "png")
+        save_figure(fig, path)  # atomic; the format from the suffix (PNG by default)
     finally:
         plt.close(fig)
 

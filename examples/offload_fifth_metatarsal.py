@@ -21,14 +21,13 @@ Run ``python examples/offload_fifth_metatarsal.py [--plot FILE.png]``.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 import numpy as np
 
 import footqp
-from footqp._atomic import atomic_output
 from footqp.cases import paper_case
+from footqp.plotting import save_figure
 
 #: Largest load any of heads 1-4 may carry, fraction of W.
 CAP = 0.25
@@ -151,12 +150,7 @@ def _plot(params, z, sol, base, path):
     ax2.legend(fontsize=8)
     fig.tight_layout()
     try:
-        # footqp's atomic writer: a temporary file beside the target, renamed on success
-        # (a symlink written through, a device written into, a replaced file keeps its mode)
-        with atomic_output(path, "wb") as fh:
-            # the format from the suffix, as savefig(path) chose it (PNG by default)
-            fig.savefig(fh, dpi=120, format=str(path).rpartition(".")[2].lower()
-                        if "." in os.path.basename(str(path)) else "png")
+        save_figure(fig, path)  # atomic; the format from the suffix (PNG by default)
     finally:
         plt.close(fig)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["_pyplot", "_save_png"]
+__all__ = ["_pyplot", "_save_png", "save_figure"]
 
 
 def _pyplot():
@@ -27,20 +27,29 @@ def _pyplot():
     return plt
 
 
-def _save_png(fig, path, *, dpi: int = 120, tight: bool = True) -> Path:
-    """Lay out ``fig`` and write it as a PNG, atomically; the path written.
+def save_figure(fig, path, *, dpi: int = 120, format: str | None = None,
+                make_parents: bool = False) -> Path:
+    """Write ``fig`` to ``path`` atomically; the path written.
 
-    The parent folders are made; the image goes to a temporary file beside the
-    target, renamed over it only once complete (an interrupted run never leaves
-    a truncated PNG).  :mod:`footqp._atomic`: a symlink is written through, a
-    device or FIFO written into, a new file gets ``0o666`` less the umask and a
-    replaced one keeps its mode.
+    The image goes to a temporary file beside the target, renamed over it only once
+    complete (an interrupted run never leaves a truncated file).  :mod:`footqp._atomic`:
+    a symlink is written through, a device or FIFO written into, a new file gets
+    ``0o666`` less the umask and a replaced one keeps its mode.  ``format`` defaults to
+    the suffix of ``path`` (PNG without one), as ``fig.savefig(path)`` chooses it.
     """
     from .._atomic import atomic_output
 
+    out = Path(path)
+    if format is None:
+        format = out.suffix[1:].lower() if out.suffix else "png"
+    with atomic_output(out, "wb", make_parents=make_parents) as fh:
+        fig.savefig(fh, dpi=dpi, format=format)
+    return out
+
+
+def _save_png(fig, path, *, dpi: int = 120, tight: bool = True) -> Path:
+    """Lay out ``fig`` and write it as a PNG, atomically (:func:`save_figure`), making
+    the parent folders; the path written."""
     if tight:
         fig.tight_layout()
-    out = Path(path)
-    with atomic_output(out, "wb", make_parents=True) as fh:
-        fig.savefig(fh, dpi=dpi, format="png")
-    return out
+    return save_figure(fig, path, dpi=dpi, format="png", make_parents=True)
