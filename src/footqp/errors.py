@@ -24,27 +24,31 @@ class FootqpError(Exception):
     """Base class of all footqp errors."""
 
 
-class ParameterError(FootqpError, ValueError):
+class _FieldError(FootqpError, ValueError):
+    """An input error naming its field: ``<what> 'field' = value: reason``."""
+
+    _what = "input"
+
+    def __init__(self, field: str, value: object, reason: str):
+        self.field = field
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{self._what} {field!r} = {_short(value)}: {reason}")
+
+
+class ParameterError(_FieldError):
     """A parameter set has a missing, non-finite, out-of-range or inconsistent value.
 
     The message names the field and the offending value.
     """
 
-    def __init__(self, field: str, value: object, reason: str):
-        self.field = field
-        self.value = value
-        self.reason = reason
-        super().__init__(f"parameter {field!r} = {_short(value)}: {reason}")
+    _what = "parameter"
 
 
-class LoadCaseError(FootqpError, ValueError):
+class LoadCaseError(_FieldError):
     """A load case is invalid (e.g. a heel share with the heel raised)."""
 
-    def __init__(self, field: str, value: object, reason: str):
-        self.field = field
-        self.value = value
-        self.reason = reason
-        super().__init__(f"load case {field!r} = {_short(value)}: {reason}")
+    _what = "load case"
 
 
 class InfeasibleLoadError(FootqpError, ValueError):
@@ -65,14 +69,10 @@ class SolverError(FootqpError, RuntimeError):
         super().__init__(msg + (f" ({detail})" if detail else ""))
 
 
-class SolverSettingError(FootqpError, ValueError):
+class SolverSettingError(_FieldError):
     """A solver setting (tolerance, accuracy, ...) is invalid; the message names it."""
 
-    def __init__(self, field: str, value: object, reason: str):
-        self.field = field
-        self.value = value
-        self.reason = reason
-        super().__init__(f"solver setting {field!r} = {_short(value)}: {reason}")
+    _what = "solver setting"
 
 
 class ProblemDataError(FootqpError, ValueError):
