@@ -40,6 +40,8 @@ from .tables import check_alpha_given, check_names
 __all__ = ["Source", "row_exception", "solve_block"]
 
 _MODES = ("neither", "heel_load", "moment")
+#: The values of the ``status`` column (BatchSolution.status).
+_STATUS = np.array(["solved", "solved-fallback"], dtype=object)
 _ROW = re.compile(r"^row (\d+): ?")
 
 
@@ -109,6 +111,8 @@ class Source:
             "alpha_" + j for j in params.joint_names if "alpha_" + j in names
         )
         self.names = input_order([*INPUT_COLUMNS, *names])
+        # the default columns of a block of m rows: built once, read-only, shared
+        self._defaults: dict[tuple[str, int], np.ndarray] = {}
 
     def where(self, index: int) -> str:
         """``"data row 3"`` (or ``"data row 3 (line 4)"`` for a CSV table), 0-based ``index``."""
@@ -125,8 +129,17 @@ class Source:
         out = {}
         for k in self.names:
             dtype = object if k in CATEGORICAL_COLUMNS else float
-            out[k] = np.asarray(got[k], dtype=dtype) if k in got else np.full(m, DEFAULTS[k],
-                                                                              dtype=dtype)
+            if k in got:
+                out[k] = np.asarray(got[k], dtype=dtype)
+                continue
+            col = self._defaults.get((k, m))
+            if col is None:
+                if len(self._defaults) > 64:
+                    self._defaults.clear()
+                col = np.full(m, DEFAULTS[k], dtype=dtype)
+                col.flags.writeable = False
+                self._defaults[(k, m)] = col
+            out[k] = col
         return out
 
 
@@ -206,6 +219,11 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
     codes = np.zeros(limit, dtype=np.int64)
     for k, allowed in CATEGORICAL_COLUMNS.items():
         v = block[k][:limit]
+        first = v[0] if limit else None
+        if type(first) is str and first in allowed and bool(np.all(v == first)):
+            # one value in the whole block (the usual case): one pass, not one per value
+            codes = codes * len(allowed) + allowed.index(first)
+            continue
         ok = np.isin(v, np.array(allowed, dtype=object))
         if not ok.all():
             i = int(np.argmin(ok))
@@ -268,9 +286,19 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
             cut = min(cut, rec["pos"])
             continue
         sol = parts[0] if len(parts) == 1 else type(parts[0]).concatenate(parts)
+        whole = idx.size == limit  # then idx is 0..limit-1: a copy, not a scatter
         for k, v in sol.columns(scale).items():
+            dtype = object if k == "status" else float
+            if k == "status":  # two shared str objects, not one new str per row
+                u = np.asarray(v)
+                fb = u != _STATUS[0]
+                if np.all(u[fb] == _STATUS[1]):
+                    v = _STATUS[fb.astype(np.intp)]
+            if whole:
+                out[k] = np.array(v, dtype=dtype)  # its own memory (the writer thread reads it)
+                continue
             if k not in out:
-                out[k] = np.empty(limit, dtype=object if k == "status" else float)
+                out[k] = np.empty(limit, dtype=dtype)
             out[k][idx] = v
         key = "/".join([*(str(kw[k]) for k in CATEGORICAL_COLUMNS), m])
         counts[key] = counts.get(key, 0) + int(idx.size)

@@ -29,6 +29,7 @@ from .columns import CATEGORICAL_COLUMNS, NUMERIC_COLUMNS, is_joint_column, resu
 from .dask_ import check_scheduler, check_workers, dask_client, run_distributed
 from .dataset import Dataset, is_dataset_target, pack_block, solve_and_write
 from .errors import SweepError, SweepInterrupted
+from .pipeline import WriteBehind
 from .tables import PARQUET_HINT, table_format
 from .writers import TableWriter, check_target, partial_path
 
@@ -322,7 +323,7 @@ def run_sweep(
         bar = tqdm(total=source.n, disable=not enabled, file=sys.stderr, unit="rows",
                    unit_scale=source.n >= 10_000, desc="sweep", mininterval=0.2,
                    dynamic_ncols=True)
-        writer = None
+        writer = pipe = None
         client = cluster = None
         metadata = {"footqp.parameters": params.name}
         # the plot reads lift-off / slack from R, T (and gap, slack for its contours)
@@ -335,6 +336,8 @@ def run_sweep(
                 writer = Dataset(out)
             else:
                 writer = TableWriter(out, fmt, names, csv_engine=csv_engine, metadata=metadata)
+                # block k is written in a thread while block k+1 is solved (write-behind)
+                pipe = WriteBehind(writer.write, "stdout" if out is None else repr(os.fspath(out)))
 
             def account(n_ok, counts, fallback, residual, kept):
                 for k, c in counts.items():
@@ -345,16 +348,16 @@ def run_sweep(
                     keep.append(kept)
                 bar.update(n_ok)
 
-            def emit(block, result):  # one file: the client writes
+            def emit(block, result):  # one file: the client writes (in the writer thread)
                 res, n_ok, err, counts = result
                 cols = {k: v[:n_ok] for k, v in block.items()}
                 cols.update(res)
-                with sig.held():  # a signal now lands after the whole block
-                    writer.write(cols)
-                account(n_ok, counts,
-                        int(np.sum(res["status"] != "solved")) if n_ok else 0,
-                        float(np.max(res["kkt_residual"])) if n_ok else 0.0,
-                        {k: cols[k] for k in keep_names} if keep is not None else None)
+                with sig.held():  # a signal now lands after the block is queued and counted
+                    pipe.submit(cols)
+                    account(n_ok, counts,
+                            int(np.sum(res["status"] != "solved")) if n_ok else 0,
+                            float(np.max(res["kkt_residual"])) if n_ok else 0.0,
+                            {k: cols[k] for k in keep_names} if keep is not None else None)
                 if err is not None:
                     raise row_exception(err, source.where(err["index"]))
 
@@ -387,10 +390,18 @@ def run_sweep(
                 n_workers = run_distributed(client, task, params, items, sink)
             bar.close()
             with sig.held():  # all or nothing: no signal between the rename and the return
+                if pipe is not None:
+                    pipe.close()  # every block written, the thread joined
                 written = done["written"] = writer.commit()
-        except BaseException as exc:
+        except BaseException as first:
             sig.quiet()
             bar.close()
+            exc = first
+            if pipe is not None:
+                try:  # the blocks queued are written, whole, before the partial is kept
+                    pipe.close()
+                except BaseException as failed:  # a write failed: that is the error to report
+                    exc = failed
             if done["written"] is not None and isinstance(exc, KeyboardInterrupt):
                 # the signal came as the finished output was renamed into place: keep it
                 raise SweepInterrupted(getattr(exc, "signum", signal.SIGINT), writer.rows,
@@ -416,7 +427,9 @@ def run_sweep(
                 else:
                     note = " [no output written]" if out is not None else ""
                 exc.args = (str(exc.args[0]) + note, *exc.args[1:])
-            raise
+            if exc is first:
+                raise
+            raise exc from first
         finally:
             _close(client, cluster)
     plot_path = None

@@ -17,6 +17,7 @@ schema metadata under ``footqp.units``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -74,16 +75,73 @@ def arrow_table(schema, columns: Mapping[str, np.ndarray]):
     """Columns as an Arrow table of ``schema`` (NaN -> null: an empty CSV cell)."""
     import pyarrow as pa
 
-    arrays = []
-    for f in schema:
-        v = columns[f.name]
-        if f.type == pa.string():
-            # from a list: 7x faster than from an object ndarray
-            arrays.append(pa.array(np.asarray(v, dtype=object).tolist(), type=pa.string()))
-        else:
-            arrays.append(pa.array(np.asarray(v, dtype=float), type=pa.float64(),
-                                   from_pandas=True))
-    return pa.Table.from_arrays(arrays, schema=schema)
+    return pa.Table.from_batches([record_batch(schema, columns)], schema=schema)
+
+
+def record_batch(schema, columns: Mapping[str, np.ndarray]):
+    """Columns as one Arrow record batch of ``schema`` (NaN -> null: an empty CSV cell).
+
+    Built from the NumPy buffers (:func:`float_array`, :func:`string_array`), not with
+    ``pyarrow.array``: that imports pandas on every call when it is installed (~1 s and
+    ~60 MB the first time, for nothing here) and goes through a Python list for text.
+    """
+    import pyarrow as pa
+
+    arrays = [string_array(pa, columns[f.name]) if f.type == pa.string()
+              else float_array(pa, columns[f.name]) for f in schema]
+    return pa.RecordBatch.from_arrays(arrays, schema=schema)
+
+
+def float_array(pa, values):
+    """A float64 Arrow array on the NumPy buffer (no copy when contiguous), NaN as null."""
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    nan = np.isnan(v)
+    n_null = int(np.count_nonzero(nan))
+    valid = None
+    if n_null:
+        valid = pa.py_buffer(np.packbits(~nan, bitorder="little"))
+    return pa.Array.from_buffers(pa.float64(), v.size, [valid, pa.py_buffer(v)],
+                                 null_count=n_null)
+
+
+_MAX_DISTINCT = 16
+
+
+def string_array(pa, values):
+    """A string Arrow array of a column of few distinct ``str`` values (codes -> bytes).
+
+    One ``==`` pass per distinct value (the categoricals and ``status`` have two or
+    three); anything else (many values, not ``str``) goes through a list.
+    """
+    v = np.asarray(values, dtype=object)
+    n = v.size
+    codes = np.zeros(n, dtype=np.intp)
+    distinct: list[bytes] = []
+    left = np.ones(n, dtype=bool)
+    start = 0
+    while start < n:
+        x = v[start]
+        if type(x) is not str or len(distinct) == _MAX_DISTINCT:
+            return pa.array(v.tolist(), type=pa.string())
+        same = v == x
+        codes[same] = len(distinct)
+        distinct.append(x.encode())
+        left &= ~same
+        nxt = np.flatnonzero(left[start:])
+        start = start + int(nxt[0]) if nxt.size else n
+    lengths = np.array([len(b) for b in distinct] or [0], dtype=np.int64)
+    row_len = lengths[codes]
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(row_len, out=offsets[1:])
+    if offsets[-1] >= 2**31:  # pragma: no cover - blocks are at most 10^6 rows
+        return pa.array(v.tolist(), type=pa.string())
+    width = int(lengths.max()) if n else 0
+    table = np.zeros((len(distinct) or 1, max(width, 1)), dtype=np.uint8)
+    for i, b in enumerate(distinct):
+        table[i, :len(b)] = np.frombuffer(b, dtype=np.uint8)
+    data = table[codes][np.arange(max(width, 1)) < row_len[:, None]]
+    return pa.Array.from_buffers(pa.string(), n, [None, pa.py_buffer(offsets.astype(np.int32)),
+                                                  pa.py_buffer(np.ascontiguousarray(data))])
 
 
 def _have_pyarrow() -> bool:
@@ -137,6 +195,8 @@ class TableWriter:
         self._file: AtomicFile | None = None
         self._fh = None
         self._w = None
+        self._arrow_csv = False
+        self._pool = None
         self._done = False
         self._strings = [k in _STRINGS for k in self.names]
         if fmt == "parquet":
@@ -170,14 +230,22 @@ class TableWriter:
         self._sink.write((",".join(self.names) + "\n").encode())
         if engine == "pyarrow":
             import pyarrow as pa
+            import pyarrow.compute as pc
             import pyarrow.csv as pcsv
 
-            self._pa = pa
+            self._pa, self._pc, self._pcsv = pa, pc, pcsv
             self.schema = self._schema(pa, None)
-            self._w = pcsv.CSVWriter(
-                self._sink, self.schema,
-                write_options=pcsv.WriteOptions(include_header=False, quoting_style="none"),
-            )
+            self._text_schema = pa.schema([pa.field(k, pa.string()) for k in self.names])
+            self._csv_options = pcsv.WriteOptions(include_header=False, quoting_style="none")
+            self._arrow_csv = True  # a block is formatted in memory, then written at once
+
+    def _format_pool(self):
+        """Two threads that format float columns (``pyarrow.compute.cast`` frees the GIL)."""
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(2, thread_name_prefix="footqp-csv-format")
+        return self._pool
 
     def _open(self):
         """The temporary file beside the target (:mod:`footqp._atomic`)."""
@@ -203,13 +271,52 @@ class TableWriter:
         if self._done:
             raise SweepError("the table writer is closed")
         m = len(columns[self.names[0]]) if self.names else 0
-        if self._w is not None:  # pyarrow: Parquet, or CSV
-            table = arrow_table(self.schema, columns)
-            if m or self.fmt == "csv":
-                self._w.write_table(table)
+        if self.fmt == "parquet":
+            if m:
+                self._w.write_batch(record_batch(self.schema, columns))
+        elif self._arrow_csv:  # the block's text, then one write
+            self._write_all(self._csv_text(record_batch(self.schema, columns)))
         elif m:
             self._write_stdlib(columns, m)
         self.rows += m
+
+    def _csv_text(self, batch):
+        """The CSV text of a block, as pyarrow's CSV writer gives it.
+
+        The writer formats a float column with ``cast(float64 -> string)`` (the shortest
+        digits that read back exactly); casting here, two columns at a time in threads,
+        and writing the string columns gives the same bytes in ~half the time.
+        """
+        pa, pc = self._pa, self._pc
+        cols = batch.columns
+        floats = [i for i, c in enumerate(cols) if c.type != pa.string()]
+        cast = self._format_pool().map(lambda i: pc.cast(cols[i], pa.string()), floats)
+        cols = list(cols)
+        for i, c in zip(floats, cast, strict=True):
+            cols[i] = c
+        text = pa.RecordBatch.from_arrays(cols, schema=self._text_schema)
+        sink = pa.BufferOutputStream()
+        self._pcsv.write_csv(text, sink, write_options=self._csv_options)
+        return sink.getvalue()
+
+    def _write_all(self, data) -> None:
+        """Write a block's bytes in one call; on a failure the file is cut back to the
+        block before (never half a block in ``<out>.partial``)."""
+        if self._fh is None or not len(data):
+            self._sink.write(data)
+            return
+        try:
+            pos = self._fh.tell()
+        except OSError:  # a FIFO: nothing to cut back
+            pos = None
+        try:
+            self._fh.write(data)
+        except BaseException:
+            if pos is not None:
+                with contextlib.suppress(OSError, ValueError):
+                    self._fh.truncate(pos)
+                    self._fh.seek(pos)
+            raise
 
     def _write_stdlib(self, columns, m: int) -> None:
         texts = []
@@ -235,7 +342,9 @@ class TableWriter:
         if self._done:
             return
         self._done = True
-        if self._w is not None:
+        if self._pool is not None:
+            self._pool.shutdown()
+        if self.fmt == "parquet":
             self._w.close()
         if self._file is None:
             sys.stdout.flush()
