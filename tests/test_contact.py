@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 
 import numpy as np
@@ -487,7 +488,8 @@ def test_failing_solver_without_fallback_raises(failing_osqp, foot_params):
 
 def test_fallback_after_failing_solver(failing_osqp, foot_params):
     sol = footqp.solve(foot_params, paper_case(24), solver="osqp", fallback=True)
-    assert failing_osqp == ["osqp", "active-set"]
+    # the polished active-set method is footqp.solve's own compiled route (no backend)
+    assert failing_osqp == ["osqp"]
     assert sol.solver == "active-set+polish"
     ref = footqp.solve(foot_params, paper_case(24), solver="lemke")
     assert _err(sol, ref) <= 1e-12
@@ -500,12 +502,17 @@ def test_fallback_chain_exhausted(monkeypatch, foot_params):
     def broken(qp, solver="clarabel", **kw):
         return SolverResult(None, None, None, None, False, f"{solver} broken", solver)
 
+    def no_point(qp, active, tolerance, failures=None, name="active-set"):
+        failures.append(f"{name} broken")  # the compiled route and its general fallback
+        return None
+
     monkeypatch.setattr(footqp.solvers, "solve_qp", broken)
+    monkeypatch.setattr(importlib.import_module("footqp.contact"), "exact_point", no_point)
     with pytest.raises(SolverError) as info:
         footqp.solve(foot_params, paper_case(24), solver="osqp", fallback=True)
     msg = str(info.value)
     assert "osqp -> active-set -> lemke" in msg
-    assert "osqp broken" in msg and "lemke broken" in msg
+    assert "osqp broken" in msg and "active-set broken" in msg and "lemke broken" in msg
 
 
 def test_fallback_after_raising_solver(monkeypatch, foot_params):

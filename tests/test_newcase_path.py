@@ -1,7 +1,8 @@
 """The new-case path of footqp.solve (issue 9, target 1): its shortcuts change nothing.
 
-* the active-set answer is not polished a second time when the polish would re-solve the
-  very set the backend returned: the answer equals the one a full polish gives;
+* the active-set backend's answer is not polished a second time when the polish would
+  re-solve the very set the backend returned: the answer equals the one a full polish
+  gives, and footqp.solve's compiled route returns it (to rounding);
 * contact_qp holds assemble's arrays (internal constructor): the same data, read-only, as
   the public, validating constructor builds;
 * ContactSolution.from_kkt sets its fields directly: the same object the dataclass's
@@ -68,13 +69,24 @@ def test_active_set_answer_is_what_a_full_polish_gives(feet):
             np.testing.assert_array_equal(a, b)
         assert (bounds == b2).all() and (ineq == i2).all()
         skipped += x is result.x
-        # and footqp.solve returns that point, certified on it
+        # and footqp.solve (the compiled route) returns that point to rounding, on the
+        # same active set, certified on the data it holds
         sol = footqp.solve(foot, solver="active-set")
-        np.testing.assert_array_equal(sol.x, x2)
-        assert sol.kkt_residuals() == sol.residuals
+        np.testing.assert_allclose(sol.x, x2, rtol=0, atol=1e-14)
+        assert sol.lifted_heads == tuple(j + 1 for j in range(5) if b2[j])
+        assert sol.slack_bands == tuple(j + 1 for j in range(5) if b2[5 + j])
+        _same_residuals(sol.kkt_residuals(), sol.residuals)
         assert sol.residuals.max <= 1e-10
         assert sol.polish_change == 0.0
     assert skipped == len(feet)  # the shortcut is the common case, not a dead branch
+
+
+def _same_residuals(a, b):
+    """The compiled certificate and the numpy definition: equal to rounding."""
+    for f in ("primal", "dual", "complementarity"):
+        assert abs(getattr(a, f) - getattr(b, f)) <= 1e-15, (f, a, b)
+    for f in ("primal_scale", "dual_scale"):
+        np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-14)
 
 
 def test_contact_qp_holds_the_data_the_public_constructor_builds(feet):

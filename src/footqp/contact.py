@@ -12,13 +12,19 @@ from .assembly import AssembledFoot, assemble
 from .errors import SolverError, SolverNotAvailableError
 from .loadcase import LoadCase
 from .parameters import FootParameters
-from .problem import EXACT_TOLERANCE, MAX_TOLERANCE, check_tolerance, kkt_residuals
+from .problem import (
+    EXACT_TOLERANCE,
+    MAX_TOLERANCE,
+    KKTResiduals,
+    check_tolerance,
+    kkt_residuals,
+)
 from .solution import ContactSolution
+from .solvers import _contact_kernel as ck
 from .solvers import tolerance_of
-from .solvers.polish import polish as polish_result
-from .solvers.polish import recover_multipliers
+from .solvers.polish import detect_active_set, recover_multipliers
 
-__all__ = ["DEFAULT_SOLVER", "certify", "solve"]
+__all__ = ["DEFAULT_SOLVER", "certify", "exact_point", "solve"]
 
 DEFAULT_SOLVER = "clarabel"
 
@@ -133,7 +139,8 @@ def solve(
     else:
         chain = [solver]
     chain = list(dict.fromkeys(chain))
-    tolerance_of(accuracy)  # a bad accuracy is the caller's error, not a backend failure
+    if not (type(accuracy) is str and accuracy == "default"):
+        tolerance_of(accuracy)  # a bad accuracy is the caller's error, not a backend failure
     if tolerance is None:
         tolerance = POLISHED_TOLERANCE if polish else default_tolerance(polish, accuracy)
     else:
@@ -141,6 +148,19 @@ def solve(
     failures = []
     for name in chain:
         t0 = time.perf_counter()
+        if polish and name == "active-set":
+            # the exact method itself: the compiled iteration from the empty set (no
+            # backend answer to polish), certified as any polished answer
+            point = exact_point(qp, _free(qp), tolerance, failures, name)
+            if point is None:
+                continue
+            x, y, z, w, bounds, res = point
+            wall = time.perf_counter() - t0
+            return ContactSolution.from_kkt(
+                assembled, x, y, z, w, bounds, res, status="solved", raw_status="solved",
+                solver="active-set+polish", setup_time=0.0, solve_time=wall,
+                polish_time=0.0, polish_change=0.0, polished=True,
+            )
         try:
             result = _solvers.solve_qp(qp, name, accuracy=accuracy, scale=scale, check=False)
         except SolverNotAvailableError:
@@ -157,28 +177,28 @@ def solve(
         solve_time = result.solve_time if result.solve_time else wall - setup
         t1 = time.perf_counter()
         if polish:
-            try:
-                x, y, z, w, (bounds, _), _ = polish_result(qp, result)
-            except np.linalg.LinAlgError as exc:
-                failures.append(f"{name}: polish failed ({exc})")
+            # the exact KKT point of the set the backend's answer points to (the same
+            # compiled iteration, warm-started there), certified on the returned data
+            point = exact_point(qp, detect_active_set(qp, result), tolerance, failures, name)
+            if point is None:
                 continue
+            x, y, z, w, bounds, res = point
         else:
             x = result.x
             if result.y is None or result.w is None or (qp.m_in and result.z is None):
                 y, z, w = recover_multipliers(qp, x)
             else:
                 y, z, w = result.y, result.z, result.w
-            bounds = None
-        point, res = certify(qp, x, y, z, w, tolerance)
-        if point is None:
-            failures.append(
-                f"{name}: inaccurate answer (relative KKT residuals primal {res.primal:.1e}, "
-                f"dual {res.dual:.1e}, complementarity {res.complementarity:.1e} > "
-                f"{tolerance:.0e})"
-            )
-            continue
-        x, y, z, w = point
-        if bounds is None:  # the bounds the point sits on, in the certificate's units
+            point, res = certify(qp, x, y, z, w, tolerance)
+            if point is None:
+                failures.append(
+                    f"{name}: inaccurate answer (relative KKT residuals primal "
+                    f"{res.primal:.1e}, dual {res.dual:.1e}, complementarity "
+                    f"{res.complementarity:.1e} > {tolerance:.0e})"
+                )
+                continue
+            x, y, z, w = point
+            # the bounds the point sits on, in the certificate's units
             bounds = w / res.dual_scale > (x - qp.lb) / res.primal_scale
         change = float(np.abs(x - result.x).max()) if polish else 0.0
         polish_time = time.perf_counter() - t1
@@ -191,3 +211,90 @@ def solve(
         )
     raise SolverError(chain[0] if len(chain) == 1 else " -> ".join(chain),
                       "; ".join(failures))
+
+
+#: Active-set steps of the compiled iteration before the general method takes over.
+MAX_ITER = 30
+
+
+def _free(qp) -> tuple[np.ndarray, np.ndarray]:
+    """The empty active set (every bound and inequality inactive)."""
+    return np.zeros(qp.n, bool), np.zeros(qp.m_in, bool)
+
+
+def exact_point(qp, active, tolerance: float, failures: list | None = None,
+                name: str = "active-set"):
+    """``(x, y, z, w, bounds, residuals)``: the exact, certified KKT point of a contact QP
+    (:func:`footqp.formulation.contact_qp`), or ``None`` (the reason appended to
+    ``failures``).
+
+    The compiled active-set iteration (:func:`footqp.solvers._contact_kernel.solve_contact`)
+    from ``active = (bounds, ineq)``; when it does not settle, meets a singular system
+    (dependent active constraints) or its point fails the certificate, the general
+    method (:func:`footqp.solvers.active_set.solve_active_set`: non-negative least
+    squares multipliers, Lemke's pivoting as its last resort) from the same set.  Either
+    answer is certified on exactly the returned data (the terms of
+    :class:`~footqp.problem.KKTResiduals`, :func:`footqp.solvers._contact_kernel.certificate`):
+    ``x`` clipped at 0 only within the tolerance, ``w`` the gradient on the active bounds.
+    """
+    P, q, A, G, h = qp.P, qp.q, qp.A, qp.G, qp.h
+    n = q.shape[0]
+    if A.shape[0] != 1 or G.shape[0] > 1 or qp.lb.any():
+        raise ValueError("exact_point needs a contact QP (one equality row, at most one "
+                         "inequality row, lb = 0)")
+    has_ineq = G.shape[0] == 1
+    a = A[0]
+    gr = G[0] if has_ineq else a
+    b0 = float(qp.b[0])
+    h0 = float(h[0]) if has_ineq else 0.0
+    # sign tolerances in the units of each side (scale-invariant, as the certificate)
+    tp = 1e-13 * max(abs(b0), abs(h0))
+    bounds = np.array(active[0], dtype=bool)
+    ineq = np.array(active[1], dtype=bool)
+    sol = np.empty(n + 1 + has_ineq)
+    gl = np.empty(n)
+    status, _, amax, gmax = ck.solve_contact(P, q, a, b0, gr, h, has_ineq, tp, MAX_ITER,
+                                             bounds, ineq, sol, gl)
+    if status == ck.DONE:
+        point = _certified(qp, sol[:n], float(sol[n]), float(sol[n + 1]) if has_ineq
+                           else 0.0, bounds, ineq, a, gr, amax, gmax, tolerance)
+        if type(point) is tuple:
+            return point
+    # the general method decides (from the set the caller gave)
+    from .solvers.active_set import solve_active_set
+
+    try:
+        x, y, z, _, (bounds, ineq), _, _ = solve_active_set(
+            qp, (np.array(active[0], bool), np.array(active[1], bool)))
+    except np.linalg.LinAlgError as exc:
+        if failures is not None:
+            failures.append(f"{name}: polish failed ({exc})")
+        return None
+    point = _certified(qp, np.asarray(x, float), float(y[0]),
+                       float(z[0]) if has_ineq else 0.0, bounds, ineq, a, gr, amax, gmax,
+                       tolerance)
+    if type(point) is tuple:
+        return point
+    if failures is not None:
+        failures.append(f"{name}: inaccurate answer ({point} > {tolerance:.0e})")
+    return None
+
+
+def _certified(qp, x_raw, y0, z0, bounds, ineq, a, gr, amax, gmax, tolerance):
+    """The point the certificate passes (a tuple), or the residuals' text if it fails."""
+    n = qp.n
+    has_ineq = qp.G.shape[0] == 1
+    x = np.empty(n)
+    w = np.empty(n)
+    primal, dual, comp, sp, sd, clip = ck.certificate(
+        x_raw, y0, z0, has_ineq, qp.q, float(qp.b[0]), float(qp.h[0]) if has_ineq else 0.0,
+        bounds, qp.P, a, gr, amax, gmax, x, w)
+    if not max(primal, dual, comp, clip) <= tolerance:
+        return (f"relative KKT residuals primal {primal:.1e}, dual {dual:.1e}, "
+                f"complementarity {comp:.1e}, negative part {clip:.1e}")
+    z = np.array([max(z0, 0.0)]) if has_ineq else _NO_Z
+    return x, np.array([y0]), z, w, bounds, KKTResiduals(primal, dual, comp, sp, sd)
+
+
+_NO_Z = np.zeros(0)
+_NO_Z.setflags(write=False)

@@ -23,8 +23,10 @@ import numpy as np
 from .assembly import AssembledFoot
 from .errors import SolverError
 from .formulation import contact_qp
-from .problem import EXACT_TOLERANCE, MULTIPLIER_CAP, KKTResiduals, check_tolerance
+from .problem import EXACT_TOLERANCE, KKTResiduals, check_tolerance
 from .solution import ContactSolution
+from .solvers._contact_kernel import certificate as _certificate
+from .solvers._contact_kernel import sign_update
 from .solvers.batch import SharedKKT
 
 __all__ = ["PreparedFoot"]
@@ -225,74 +227,11 @@ class PreparedFoot:
 
 
 @numba.njit(cache=True)
-def _certificate(x_raw, y0, z0, has_ineq, q, b0, h0, bounds, P, a, gr, amax, gmax, x, w,
-                 cap=MULTIPLIER_CAP):
-    """The certificate's terms for one contact QP point (see ``PreparedFoot._certify``).
-
-    Fills ``x`` (``x_raw`` clipped at 0) and ``w`` (the gradient on the active
-    bounds, clipped at 0); returns ``(primal, dual, complementarity, primal_scale,
-    dual_scale, negative part)``.
-    """
-    n = x_raw.shape[0]
-    tiny = 2.2250738585072014e-308
-    clip = 0.0
-    sp = abs(b0)
-    for i in range(n):
-        xi = x_raw[i]
-        if xi < 0.0:
-            clip = max(clip, -xi)
-            xi = 0.0
-        x[i] = xi
-        sp = max(sp, xi)
-    zc = max(z0, 0.0)
-    ax = 0.0
-    gx = 0.0
-    for i in range(n):
-        ax += a[i] * x[i]
-        gx += gr[i] * x[i]
-    sp = max(sp, abs(ax))
-    if has_ineq:
-        sp = max(sp, abs(h0), abs(gx))
-    sp = max(sp, tiny)
-    sm = max(abs(y0) * amax, zc * gmax)  # the multipliers' terms
-    sg = 0.0  # the gradient's own scale
-    stat = 0.0
-    for i in range(n):
-        gi = q[i]
-        sg = max(sg, abs(gi))
-        for j in range(n):
-            gi += P[i, j] * x[j]
-        sg = max(sg, abs(gi))
-        gf = gi + y0 * a[i]
-        if has_ineq:
-            gf += zc * gr[i]
-        wi = max(gf, 0.0) if bounds[i] else 0.0
-        w[i] = wi
-        sm = max(sm, wi)
-        stat = max(stat, abs(gf - wi))
-    sd = max(sg, min(sm, cap * sg), tiny)
-    primal = abs(ax - b0)
-    if has_ineq:
-        primal = max(primal, gx - h0)
-    primal /= sp
-    comp = 0.0
-    for i in range(n):
-        comp = max(comp, min(w[i] / sd, x[i] / sp))
-    if has_ineq:
-        comp = max(comp, abs(min(zc * gmax / sd, (h0 - gx) / sp)))
-    clip = clip / sp
-    if has_ineq:
-        clip = max(clip, -z0 * gmax / sd)
-    dual = stat / sd
-    return primal, dual, comp, sp, sd, clip
-
-
-@numba.njit(cache=True)
-def _step(rhs, keep, mapping, q, h, gr, has_ineq, n, s, tp, out, nb, ni):
+def _step(rhs, keep, mapping, q, h, gr, has_ineq, n, s, tp, out, nb, ni):  # pragma: no cover
     """One active-set step: ``out = (rhs * keep) @ mapping`` (``[x, y, z, grad - q]``),
-    then the sign tests of :mod:`footqp.solvers.active_set` (dual tolerance ``1e-13``
-    times the gradient's scale, primal ``tp``).  Updates ``nb``, ``ni`` in place;
-    returns whether the set is settled."""
+    then the sign tests shared with :func:`footqp.solve`
+    (:func:`footqp.solvers._contact_kernel.sign_update`).  Updates ``nb``, ``ni`` in
+    place; returns whether the set is settled."""
     m = out.shape[0]
     k = rhs.shape[0]
     for j in range(m):
@@ -300,26 +239,4 @@ def _step(rhs, keep, mapping, q, h, gr, has_ineq, n, s, tp, out, nb, ni):
         for i in range(k):
             acc += rhs[i] * keep[i] * mapping[i, j]
         out[j] = acc
-    gscale = 0.0
-    for i in range(n):
-        gscale = max(gscale, abs(q[i]), abs(out[s + i] + q[i]))
-    td = 1e-13 * gscale
-    settled = True
-    for i in range(n):
-        if nb[i]:
-            new = out[s + i] + q[i] > td
-        else:
-            new = out[i] < -tp
-        if new != nb[i]:
-            settled = False
-            nb[i] = new
-    if has_ineq:
-        gx = 0.0
-        for i in range(n):
-            gx += gr[i] * out[i]
-        z = out[s - 1]
-        new = z > td if ni[0] else h[0] - gx < -tp
-        if new != ni[0]:
-            settled = False
-            ni[0] = new
-    return settled
+    return sign_update(out[:s], out[s:], q, h, gr, has_ineq, n, s, tp, nb, ni)

@@ -48,6 +48,7 @@ from .assembly import AssembledFoot
 from .errors import IndeterminateError, InfeasibleLoadError
 from .parameters import N_RAYS
 from .problem import QuadraticProgram
+from .solvers._contact_kernel import determined
 
 __all__ = [
     "BilateralSolution",
@@ -196,17 +197,13 @@ def determinate(P: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 
 def _reduced_positive_definite(P: np.ndarray, Z: np.ndarray) -> bool:
-    """The rule of :func:`determinate` for one Hessian and a null basis ``Z``."""
-    scale = float(P.diagonal().max())
-    if not scale > 0:
-        return False
-    R = Z.T @ P @ Z
-    R.flat[:: R.shape[0] + 1] -= DETERMINACY_THRESHOLD * scale
-    try:
-        np.linalg.cholesky(R)
-    except np.linalg.LinAlgError:
-        return False
-    return True
+    """The rule of :func:`determinate` for one Hessian and a null basis ``Z``.
+
+    Compiled (:func:`footqp.solvers._contact_kernel.determined`): the batch kernels'
+    own Cholesky of ``Z'PZ - t I`` (same sums, same verdict, row for row), at a
+    fraction of numpy's per-call cost on a 9 x 9 matrix.
+    """
+    return bool(determined(P, Z, DETERMINACY_THRESHOLD))
 
 
 def check_determinate(foot: AssembledFoot) -> None:
@@ -226,6 +223,13 @@ def _check_determinate(foot: AssembledFoot, row: np.ndarray | None) -> None:
     The heel-share row is the constant ``[1 1 1 1 1 0 0 0 0 0]``: its null basis is
     built once (``_Z_FORCE``), so one case costs two products and one Cholesky.
     """
+    if row is None:
+        row = equality_row(foot)
+    Z = _Z_FORCE if row is _FORCE_ROW else null_basis(row)
+    if _reduced_positive_definite(np.asarray(foot.hessian, dtype=float), Z):
+        return
+    # undetermined; the message says why (with G = 0 the heads' block of the Hessian
+    # is 0 and the rule above always fails, so this is only the message's choice)
     c = foot.compliance
     if not (c.A.any() or c.B.any() or c.C.any() or c.D.any()):
         raise IndeterminateError(
@@ -233,11 +237,7 @@ def _check_determinate(foot: AssembledFoot, row: np.ndarray | None) -> None:
             "among the heads is undetermined (any R on the floor plane balances the "
             "load); make the metatarsals flexible or give alpha > 0"
         )
-    if row is None:
-        row = equality_row(foot)
-    Z = _Z_FORCE if row is _FORCE_ROW else null_basis(row)
-    if not _reduced_positive_definite(np.asarray(foot.hessian, dtype=float), Z):
-        raise IndeterminateError(_INDETERMINATE)
+    raise IndeterminateError(_INDETERMINATE)
 
 
 def equality_row(foot: AssembledFoot) -> np.ndarray:
@@ -279,7 +279,7 @@ def contact_qp(foot: AssembledFoot, *, check: bool = True) -> QuadraticProgram:
     # goes through the public constructor, for its error
     if (P.dtype == float and q.dtype == float and not P.flags.writeable
             and not q.flags.writeable and P.shape == (2 * N_RAYS, 2 * N_RAYS)
-            and q.shape == (2 * N_RAYS,) and math.isfinite(P.sum() + q.sum() + b.sum())):
+            and q.shape == (2 * N_RAYS,) and math.isfinite(P.sum() + q.sum() + b[0])):
         A.setflags(write=False)
         b.setflags(write=False)
         qp = QuadraticProgram._trusted(P, q, A, b, G, h, _ZEROS, _NAMES)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import compress
 
 import numpy as np
 
@@ -161,21 +162,24 @@ class ContactSolution:
             floor_height, floor_rotation, heel_gap = -y0, None, None
             heel_unloaded = False
         active = active_bounds.tolist()
-        lifted = tuple(j + 1 for j in range(n) if active[j])
-        slack_b = tuple(j + 1 for j in range(n) if active[n + j])
-        values = dict(R=R, T=T, M=M, R0=R0, gap=gap, slack=slack, floor_height=floor_height,
-                      floor_rotation=floor_rotation, heel_gap=heel_gap, lifted_heads=lifted,
-                      slack_bands=slack_b, heel_unloaded=heel_unloaded, residuals=residuals,
-                      foot=foot)
+        lifted = tuple(compress(_RAYS, active[:n]))
+        slack_b = tuple(compress(_RAYS, active[n : 2 * n]))
         keys = meta.keys()
         if cls is not ContactSolution or not (_META_REQUIRED <= keys <= _META_ALL):
-            return cls(**values, **meta)  # the dataclass's own errors (or a subclass's init)
+            # the dataclass's own errors (or a subclass's init)
+            return cls(R=R, T=T, M=M, R0=R0, gap=gap, slack=slack, floor_height=floor_height,
+                       floor_rotation=floor_rotation, heel_gap=heel_gap, lifted_heads=lifted,
+                       slack_bands=slack_b, heel_unloaded=heel_unloaded, residuals=residuals,
+                       foot=foot, **meta)
         # every field given, each final: set directly (the frozen dataclass's __init__
         # costs as much as the rest of this method)
         out = object.__new__(cls)
-        values["raw_status"] = ""
-        values.update(meta)
-        out.__dict__.update(values)
+        d = out.__dict__
+        d["raw_status"] = ""
+        d.update(R=R, T=T, M=M, R0=R0, gap=gap, slack=slack,
+                 floor_height=floor_height, floor_rotation=floor_rotation,
+                 heel_gap=heel_gap, lifted_heads=lifted, slack_bands=slack_b,
+                 heel_unloaded=heel_unloaded, residuals=residuals, foot=foot, **meta)
         return out
 
     # ------------------------------------------------------------ physical units
@@ -303,6 +307,8 @@ class ContactSolution:
         return "\n".join(lines)
 
 
+#: The 1-based ray numbers (lifted heads, slack bands).
+_RAYS = tuple(range(1, N_RAYS + 1))
 #: The fields :meth:`ContactSolution.from_kkt` takes as keywords (``raw_status`` optional).
 _META_ALL = frozenset(
     ("status", "raw_status", "solver", "setup_time", "solve_time", "polish_time",
