@@ -48,6 +48,21 @@ def _ro(a, shape=None, what: str = "data") -> np.ndarray:
     return arr
 
 
+class _InstanceDict:
+    """A per-instance dict, created on first access and kept in the instance's
+    ``__dict__`` (which then shadows this non-data descriptor): ``cached_property``
+    without its lock (~0.4 us, a tenth of a whole convexity check)."""
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        d = obj.__dict__[self.name] = {}
+        return d
+
+
 @dataclass(frozen=True, eq=False)
 class QuadraticProgram:
     """``min 1/2 x'Px + q'x  s.t.  Ax = b, Gx <= h, x >= lb`` (dense, small).
@@ -120,43 +135,53 @@ class QuadraticProgram:
         KKT points that are not minima.  Either way its answer would not be the
         answer to this problem.  Checked once per problem (memoized).
         """
-        if self.memo.get("convex"):
+        memo = self.memo
+        if memo.get("convex"):
             return
-        from .errors import ProblemDataError
-
         P = self.P
-        scale = float(np.abs(P).max(initial=0.0))
-        asym = float(np.abs(P - P.T).max(initial=0.0))
+        n = self.n
+        if 0 < n <= _COMPILED_CHECK_MAX_N:
+            # the same test in one compiled call (~20x faster on the foot's 10 x 10)
+            from .solvers._qp_kernel import convexity
+
+            scale, asym, factored = convexity(P)
+        else:
+            scale = float(np.abs(P).max(initial=0.0))
+            asym = float(np.abs(P - P.T).max(initial=0.0))
+            factored = True
         if asym > 1e-12 * scale:
+            from .errors import ProblemDataError
+
             raise ProblemDataError(
                 f"{self._label}P is not symmetric (max |P - P'| = {asym:.3e}, "
                 f"max |P| = {scale:.3e})"
             )
-        if scale > 0:
+        if scale > 0 and n > _COMPILED_CHECK_MAX_N:
             shifted = P.copy()  # P + 1e-12 max|P| I, the identity's zeros not added
-            shifted.flat[:: self.n + 1] += 1e-12 * scale
+            shifted.flat[:: n + 1] += 1e-12 * scale
             try:
                 np.linalg.cholesky(shifted)
             except np.linalg.LinAlgError:
-                ev = float(np.linalg.eigvalsh(P)[0])
-                raise ProblemDataError(
-                    f"{self._label}P is not positive semidefinite (min eigenvalue {ev:.3e}, "
-                    f"max |P| = {scale:.3e}): the QP is not convex"
-                ) from None
-        self.memo["convex"] = True
+                factored = False
+        if not factored:
+            from .errors import ProblemDataError
+
+            ev = float(np.linalg.eigvalsh(P)[0])
+            raise ProblemDataError(
+                f"{self._label}P is not positive semidefinite (min eigenvalue {ev:.3e}, "
+                f"max |P| = {scale:.3e}): the QP is not convex"
+            )
+        memo["convex"] = True
 
     @property
     def n(self) -> int:
         return self.q.shape[0]
 
-    @cached_property
-    def memo(self) -> dict:
-        """Derived data memoized per problem (its scaled form, a backend's matrices).
+    memo = _InstanceDict()
+    """Derived data memoized per problem (its scaled form, a backend's matrices).
 
-        The problem is immutable, so what is derived from it never goes stale;
-        repeated solves of one problem then skip rebuilding it.
-        """
-        return {}
+    The problem is immutable, so what is derived from it never goes stale;
+    repeated solves of one problem then skip rebuilding it."""
 
     @cached_property
     def kkt_matrix(self) -> np.ndarray:
@@ -274,6 +299,9 @@ class LinearComplementarityProblem:
         return x, y, z_in, w
 
 
+#: Largest ``n`` whose :meth:`QuadraticProgram.check_convex` runs compiled
+#: (:func:`footqp.solvers._qp_kernel.convexity`; larger ones by LAPACK).
+_COMPILED_CHECK_MAX_N = 128
 #: Largest accepted certificate of an exact (polished, active-set, Lemke) answer.
 EXACT_TOLERANCE = 1e-10
 #: The loosest tolerance any path accepts: a certificate looser than this proves

@@ -53,6 +53,11 @@ class SolverInfo:
     exact: bool = False
 
     @property
+    def qualname(self) -> str:
+        """The backend module's full name (``footqp.solvers.<module>``)."""
+        return f"{__name__}.{self.module}"
+
+    @property
     def installed(self) -> bool:
         # an imported package is installed (find_spec stats the disk: ~0.1 ms a name)
         return all(p in sys.modules or importlib.util.find_spec(p) is not None
@@ -205,7 +210,7 @@ def solve_qp(
     """
     info = get_solver_info(solver)
     qp.check_convex()
-    module = importlib.import_module(f"{__name__}.{info.module}")
+    module = sys.modules.get(info.qualname) or importlib.import_module(info.qualname)
     sub = solver.split(":", 1)[1] if ":" in solver else None
     tol = tolerance_of(accuracy)
     if scale and not info.exact:

@@ -9,17 +9,27 @@ Clarabel solves ``min 1/2 x'Px + q'x  s.t.  A x + s = b, s in K`` with dual
 
 so Clarabel's ``z`` is directly ``(y, z, w)`` in footqp's convention
 (``P x + q + A'y + G'z - w = 0``).
+
+Settings: Clarabel's defaults, except ``iterative_refinement_enable = False`` (pass
+``iterative_refinement_enable=True`` to restore it).  On footqp's test sets (paper,
+population, stiff, degenerate; scaled or not; low, default and high accuracy) the
+refinement of each KKT solve changed no status at the default accuracy, no polished
+active set and no polished answer (bit for bit), and the unpolished errors by less than
+0.1 %, while it cost a quarter of Clarabel's solve time (the foot's KKT systems are
+22 x 22 and, after footqp's scaling, well conditioned).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import time
 
 import numpy as np
 
 from ..problem import QuadraticProgram
 from ._base import SolverResult
+from ._qp_kernel import clarabel_data
 
 __all__ = ["solve"]
 
@@ -31,64 +41,53 @@ class _CSC:
 
     Built here with a canonical pattern (sorted, no duplicates), so scipy's
     construction checks (~50 us a matrix, as long as Clarabel's whole solve of
-    a foot) are not needed.
+    a foot) are not needed.  The arrays are Python sequences: Clarabel copies
+    each into a Rust vector element by element, which is 3x faster from a list
+    or a tuple than from a numpy array (~9 us of its ~27 us setup on the foot).
     """
 
     __slots__ = ("data", "indices", "indptr", "nnz", "shape")
     has_canonical_format = True
     has_sorted_indices = True
 
-    def __init__(self, data, indices, indptr, shape):
-        self.data = np.ascontiguousarray(data, dtype=float)
+    def __init__(self, data: list, indices: tuple, indptr: tuple, shape: tuple[int, int]):
+        self.data = data
         self.indices = indices
         self.indptr = indptr
-        self.nnz = int(indptr[-1])
+        self.nnz = len(data)  # == indptr[-1]: every entry of the pattern is stored
         self.shape = shape
 
 
 @functools.lru_cache(maxsize=8)
-def _upper_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(rows, cols, indptr)`` of the full upper triangle of an ``n x n`` matrix in CSC
-    order (a constant per ``n``, read-only)."""
-    cols, rows = np.tril_indices(n)  # column-major order of the upper triangle
-    indptr = np.zeros(n + 1, np.int64)
-    np.cumsum(np.arange(1, n + 1), out=indptr[1:])
-    out = (rows.astype(np.int64), cols.astype(np.int64), indptr)
-    for a in out:
-        a.setflags(write=False)
-    return out
+def _patterns(me: int, mi: int, n: int) -> tuple[tuple[int, ...], ...]:
+    """``(P indices, P indptr, [A; G; -I] indices, its indptr)``: the sparsity patterns of
+    :func:`_matrices` (constants per shape, tuples).
 
-
-def _upper_csc(P: np.ndarray) -> _CSC:
-    """The upper triangle of ``P``, every entry stored (these problems are small and
-    dense: a sparsity search costs more than it saves)."""
-    n = P.shape[0]
-    rows, cols, indptr = _upper_pattern(n)
-    return _CSC(P[rows, cols], rows, indptr, (n, n))
-
-
-def _constraint_csc(M: np.ndarray) -> _CSC:
-    """``[M; -I]`` in CSC: ``M`` (the equality and inequality rows) dense, then the
-    bounds' identity, one entry per column."""
-    k, n = M.shape
-    data = np.empty((n, k + 1))  # column by column: M's column, then the -1
-    data[:, :k] = M.T
-    data[:, k] = -1.0
-    indices, indptr = _constraint_pattern(k, n)
-    return _CSC(data.ravel(), indices, indptr, (k + n, n))
-
-
-@functools.lru_cache(maxsize=8)
-def _constraint_pattern(k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(indices, indptr)`` of :func:`_constraint_csc` (a constant per shape, read-only)."""
+    ``P``'s whole upper triangle is stored (these problems are small and dense: a
+    sparsity search costs more than it saves); ``[A; G; -I]`` stores every entry of
+    ``A`` and ``G`` and the bounds' identity, one entry per column."""
+    _, rows = np.tril_indices(n)  # column-major order of the upper triangle
+    p_indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.arange(1, n + 1), out=p_indptr[1:])
+    k = me + mi
     idx = np.empty((k + 1, n), np.int64)
     idx[:k] = np.arange(k)[:, None]
     idx[k] = k + np.arange(n)
-    indices = idx.ravel(order="F")
-    indptr = np.arange(0, (k + 1) * n + 1, k + 1, dtype=np.int64)
-    for a in (indices, indptr):
-        a.setflags(write=False)
-    return indices, indptr
+    c_indptr = np.arange(0, (k + 1) * n + 1, k + 1, dtype=np.int64)
+    return tuple(tuple(a.tolist()) for a in (rows, p_indptr, idx.ravel(order="F"), c_indptr))
+
+
+def _matrices(qp: QuadraticProgram) -> tuple[_CSC, _CSC, list, list]:
+    """``(P's upper triangle, [A; G; -I], [b; h; -lb], q)`` as Clarabel reads them."""
+    n, me, mi = qp.n, qp.m_eq, qp.m_in
+    p_indices, p_indptr, c_indices, c_indptr = _patterns(me, mi, n)
+    values = clarabel_data(qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb).tolist()
+    i1 = len(p_indices)
+    i2 = i1 + len(c_indices)
+    i3 = i2 + me + mi + n
+    return (_CSC(values[:i1], p_indices, p_indptr, (n, n)),
+            _CSC(values[i1:i2], c_indices, c_indptr, (me + mi + n, n)),
+            values[i2:i3], values[i3:])
 
 
 def solve(
@@ -110,20 +109,16 @@ def solve(
 
     t0 = time.perf_counter()
     n, me, mi = qp.n, qp.m_eq, qp.m_in
-    if "clarabel" not in qp.memo:
-        qp.memo["clarabel"] = (
-            _upper_csc(qp.P),
-            _constraint_csc(np.vstack([qp.A, qp.G])),
-            np.concatenate([qp.b, qp.h, -qp.lb]),
-            np.array(qp.q),
-        )
-    P, Ac, bc, qc = qp.memo["clarabel"]
-    cones = []
-    if me:
-        cones.append(clarabel.ZeroConeT(me))
-    cones.append(clarabel.NonnegativeConeT(mi + n))
+    memo = qp.memo
+    mats = memo.get("clarabel")
+    if mats is None:
+        mats = memo["clarabel"] = _matrices(qp)
+    P, Ac, bc, qc = mats
+    cones = [clarabel.ZeroConeT(me), clarabel.NonnegativeConeT(mi + n)] if me else [
+        clarabel.NonnegativeConeT(mi + n)]
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    settings.iterative_refinement_enable = False  # see the module docstring
     if tolerance is not None:
         settings.tol_gap_abs = tolerance
         settings.tol_gap_rel = tolerance
@@ -137,19 +132,24 @@ def solve(
     sol = solver.solve()
     t2 = time.perf_counter()
 
-    status = str(sol.status)
-    success = sol.status == clarabel.SolverStatus.Solved
-    if sol.status == clarabel.SolverStatus.AlmostSolved:
-        status = "AlmostSolved (reduced accuracy; not counted as solved)"
+    raw = sol.status
     info = {"obj_val": sol.obj_val, "r_prim": sol.r_prim, "r_dual": sol.r_dual,
             "wall_time": t2 - t1}
-    x = np.array(sol.x)
-    zc = np.array(sol.z)
-    if x.shape != (n,) or not np.all(np.isfinite(x)):
+    xl = sol.x
+    finite = len(xl) == n and all(map(math.isfinite, xl))
+    if raw == clarabel.SolverStatus.Solved and finite:
+        zc = np.array(sol.z)
+        return SolverResult._normalized(
+            np.array(xl), zc[:me], zc[me:me + mi], zc[me + mi:], True, "solved", NAME,
+            t1 - t0, float(sol.solve_time), int(sol.iterations), info, str(raw))
+    status = str(raw)
+    if raw == clarabel.SolverStatus.AlmostSolved:
+        status = "AlmostSolved (reduced accuracy; not counted as solved)"
+    if not finite:
         return SolverResult(None, None, None, None, False, status, NAME,
-                            setup_time=t1 - t0, solve_time=sol.solve_time,
+                            setup_time=t1 - t0, solve_time=float(sol.solve_time),
                             iterations=int(sol.iterations), info=info)
-    y, z, w = zc[:me], zc[me:me + mi], zc[me + mi:]
-    return SolverResult(x, y, z, w, bool(success), status, NAME, setup_time=t1 - t0,
-                        solve_time=float(sol.solve_time), iterations=int(sol.iterations),
-                        info=info)
+    zc = np.array(sol.z)
+    return SolverResult(np.array(xl), zc[:me], zc[me:me + mi], zc[me + mi:], False, status,
+                        NAME, setup_time=t1 - t0, solve_time=float(sol.solve_time),
+                        iterations=int(sol.iterations), info=info)

@@ -35,6 +35,9 @@ import numpy as np
 
 from ..problem import QuadraticProgram
 from ._base import SolverResult
+from ._qp_kernel import MAX_N as _COMPILED_MAX_N
+from ._qp_kernel import ruiz_hessian
+from ._qp_kernel import unscale as _unscale_kernel
 
 __all__ = ["Scaling", "scale_qp"]
 
@@ -51,12 +54,21 @@ class Scaling:
 
     def unscale(self, result: SolverResult) -> SolverResult:
         """Map a backend's answer on the scaled problem back to the original."""
-        if result.x is None:
+        x, y, z, w = result.x, result.y, result.z, result.w
+        if x is None:
             return result
-        x = self.D * result.x
-        y = None if result.y is None else self.E * result.y / self.c
-        z = None if result.z is None else self.F * result.z / self.c
-        w = None if result.w is None else result.w / (self.c * self.D)
+        if (y is not None and z is not None and w is not None
+                and x.dtype == y.dtype == z.dtype == w.dtype == np.float64
+                and x.ndim == y.ndim == z.ndim == w.ndim == 1
+                and len(x) == len(w) == len(self.D) and len(y) == len(self.E)
+                and len(z) == len(self.F)):
+            # the same four products in one compiled call
+            x, y, z, w = _unscale_kernel(self.D, self.E, self.F, self.c, x, y, z, w)
+        else:
+            x = self.D * x
+            y = None if y is None else self.E * y / self.c
+            z = None if z is None else self.F * z / self.c
+            w = None if w is None else w / (self.c * self.D)
         if type(result) is not SolverResult:
             return replace(result, x=x, y=y, z=z, w=w)
         # the same result with the four arrays replaced: its status fields are already
@@ -78,12 +90,32 @@ def scale_qp(
     if method not in ("hessian", "kkt"):
         raise ValueError(f"method must be 'hessian' or 'kkt', got {method!r}")
     key = ("scale_qp", iterations, method)
-    if key not in qp.memo:
-        qp.memo[key] = _scale_qp(qp, iterations, method)
-    return qp.memo[key]
+    memo = qp.memo
+    if key not in memo:
+        if method == "hessian" and 0 < qp.n <= _COMPILED_MAX_N:
+            memo[key] = _scale_hessian_compiled(qp, iterations)
+        else:
+            memo[key] = _scale_qp(qp, iterations, method)
+    return memo[key]
+
+
+def _scale_hessian_compiled(qp: QuadraticProgram, iterations: int):
+    """:func:`_scale_qp` with ``method="hessian"``, in one compiled call
+    (:func:`footqp.solvers._qp_kernel.ruiz_hessian`: the same operations, ~30x faster
+    on the foot's 10 variables)."""
+    P, q, A, b, G, h, lb, D, E, F, c = ruiz_hessian(
+        qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb, int(iterations))
+    for a in (P, q, A, b, G, h, lb, D, E, F):
+        a.setflags(write=False)
+    out = QuadraticProgram._trusted(P, q, A, b, G, h, lb, qp.names, qp.name)
+    scaling = object.__new__(Scaling)  # frozen: its fields set once, here
+    scaling.__dict__.update(D=D, E=E, F=F, c=c)
+    return out, scaling
 
 
 def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
+    """The numpy definition of the scaling (the reference of the compiled
+    ``"hessian"`` path, and the ``"kkt"`` method)."""
     n, me, mi = qp.n, qp.m_eq, qp.m_in
     P, A, G = qp.P, qp.A, qp.G  # read-only: never modified here
     D, E, F = np.ones(n), np.ones(me), np.ones(mi)
