@@ -292,6 +292,8 @@ def _certified(qp, x_raw, y0, z0, bounds, ineq, a, gr, amax, gmax, tolerance):
     if not max(primal, dual, comp, clip) <= tolerance:
         return (f"relative KKT residuals primal {primal:.1e}, dual {dual:.1e}, "
                 f"complementarity {comp:.1e}, negative part {clip:.1e}")
+    if x[bounds].any():  # the set named (lifted heads, slack bands) must be the point's
+        return "a force on a bound called active is not 0"
     z = np.array([max(z0, 0.0)]) if has_ineq else _NO_Z
     return x, np.array([y0]), z, w, bounds, KKTResiduals(primal, dual, comp, sp, sd)
 
