@@ -131,6 +131,32 @@ def test_route_equals_prepared_foot(feet):
         assert a.lifted_heads == b.lifted_heads and a.slack_bands == b.slack_bands
 
 
+def test_compiled_detection_is_polish_detect_active_set(feet):
+    """The polish's warm start: the compiled guess equals the numpy rule's, for backend
+    answers with and without multipliers, exact and perturbed."""
+    from footqp.solvers import SolverResult, solve_qp
+    from footqp.solvers.polish import detect_active_set
+
+    rng = np.random.default_rng(17)
+    checked = 0
+    for foot in feet[:30]:
+        qp = foot.contact_problem
+        for backend in ("clarabel", "osqp"):
+            r = solve_qp(qp, backend, check=False)
+            if r.x is None:
+                continue
+            for k in range(4):
+                x = r.x * (1 + (k > 1) * rng.normal(scale=1e-6, size=qp.n))
+                w = r.w if k % 2 == 0 else None
+                z = r.z if k % 2 == 0 else None
+                res = SolverResult(x, r.y, z, w, True, "solved", backend)
+                b1, i1 = detect_active_set(qp, res)
+                b2, i2 = contact._detected(qp, res)
+                assert (b1 == b2).all() and (i1 == i2).all(), (foot.case, backend, k)
+                checked += 1
+    assert checked >= 200
+
+
 # --------------------------------------------------------------- tampered output
 def _tamper(monkeypatch, change):
     """``ck.solve_contact`` as footqp.solve calls it, its output changed by ``change``."""

@@ -10,6 +10,7 @@ import numpy as np
 from . import solvers as _solvers  # looked up per call (tests patch solvers.solve_qp)
 from .assembly import AssembledFoot, assemble
 from .errors import SolverError, SolverNotAvailableError
+from .formulation import _ZEROS, contact_qp
 from .loadcase import LoadCase
 from .parameters import FootParameters
 from .problem import (
@@ -22,7 +23,7 @@ from .problem import (
 from .solution import ContactSolution
 from .solvers import _contact_kernel as ck
 from .solvers import tolerance_of
-from .solvers.polish import detect_active_set, recover_multipliers
+from .solvers.polish import DETECT_THRESHOLD, detect_active_set, recover_multipliers
 
 __all__ = ["DEFAULT_SOLVER", "certify", "exact_point", "solve"]
 
@@ -130,7 +131,11 @@ def solve(
         if case is None:
             raise ValueError("a load case is required with a parameter set")
         assembled = assemble(foot, case)
-    qp = assembled.contact_problem
+    # the foot's checked QP (what AssembledFoot.contact_problem builds once and keeps:
+    # built here directly, the cached property's import and lookup cost a new case more)
+    qp = assembled.__dict__.get("contact_problem")
+    if qp is None:
+        qp = assembled.__dict__["contact_problem"] = contact_qp(assembled)
 
     if fallback is True:
         chain = [solver, "active-set", "lemke"]
@@ -155,12 +160,11 @@ def solve(
             if point is None:
                 continue
             x, y, z, w, bounds, res = point
-            wall = time.perf_counter() - t0
-            return ContactSolution.from_kkt(
-                assembled, x, y, z, w, bounds, res, status="solved", raw_status="solved",
-                solver="active-set+polish", setup_time=0.0, solve_time=wall,
-                polish_time=0.0, polish_change=0.0, polished=True,
-            )
+            meta = dict(status="solved", raw_status="solved", solver="active-set+polish",
+                        setup_time=0.0, solve_time=time.perf_counter() - t0,
+                        polish_time=0.0, polish_change=0.0, polished=True)
+            # x and w: the halves of exact_point's own buffer, held as they are
+            return ContactSolution._from_buffer(assembled, x.base, y, z, bounds, res, meta)
         try:
             result = _solvers.solve_qp(qp, name, accuracy=accuracy, scale=scale, check=False)
         except SolverNotAvailableError:
@@ -179,7 +183,7 @@ def solve(
         if polish:
             # the exact KKT point of the set the backend's answer points to (the same
             # compiled iteration, warm-started there), certified on the returned data
-            point = exact_point(qp, detect_active_set(qp, result), tolerance, failures, name)
+            point = exact_point(qp, _detected(qp, result), tolerance, failures, name)
             if point is None:
                 continue
             x, y, z, w, bounds, res = point
@@ -217,6 +221,25 @@ def solve(
 MAX_ITER = 30
 
 
+def _detected(qp, result) -> tuple[np.ndarray, np.ndarray]:
+    """The active set a backend's answer points to: the rule of
+    :func:`footqp.solvers.polish.detect_active_set`, compiled for the contact QP
+    (:func:`footqp.solvers._contact_kernel.detect_contact`)."""
+    n = qp.q.shape[0]
+    has_ineq = qp.G.shape[0] == 1
+    bounds = np.empty(n, bool)
+    ineq = np.zeros(qp.G.shape[0], bool)
+    h0 = float(qp.h[0]) if has_ineq else 0.0
+    w = _NO_Z if result.w is None else np.asarray(result.w, float)
+    z = _NO_Z if result.z is None or not has_ineq else np.asarray(result.z, float)
+    if not ck.detect_contact(np.asarray(result.x, float), w, z, qp.P, qp.q,
+                             qp.G[0] if has_ineq else qp.A[0], has_ineq, h0,
+                             max(abs(float(qp.b[0])), abs(h0)), DETECT_THRESHOLD, bounds,
+                             ineq):
+        return detect_active_set(qp, result)  # (not reached: x is checked finite)
+    return bounds, ineq
+
+
 def _free(qp) -> tuple[np.ndarray, np.ndarray]:
     """The empty active set (every bound and inequality inactive)."""
     return np.zeros(qp.n, bool), np.zeros(qp.m_in, bool)
@@ -229,50 +252,54 @@ def exact_point(qp, active, tolerance: float, failures: list | None = None,
     ``failures``).
 
     The compiled active-set iteration (:func:`footqp.solvers._contact_kernel.solve_contact`)
-    from ``active = (bounds, ineq)``; when it does not settle, meets a singular system
-    (dependent active constraints) or its point fails the certificate, the general
-    method (:func:`footqp.solvers.active_set.solve_active_set`: non-negative least
-    squares multipliers, Lemke's pivoting as its last resort) from the same set.  Either
-    answer is certified on exactly the returned data (the terms of
-    :class:`~footqp.problem.KKTResiduals`, :func:`footqp.solvers._contact_kernel.certificate`):
-    ``x`` clipped at 0 only within the tolerance, ``w`` the gradient on the active bounds.
+    from ``active = (bounds, ineq)`` (boolean arrays, updated in place); when it does
+    not settle, meets a singular system (dependent active constraints) or its point
+    fails the certificate, the general method
+    (:func:`footqp.solvers.active_set.solve_active_set`: non-negative least squares
+    multipliers, Lemke's pivoting as its last resort) from the set it reached, as
+    :class:`footqp.PreparedFoot` does.  Either answer is certified on exactly the
+    returned data (the terms of :class:`~footqp.problem.KKTResiduals`,
+    :func:`footqp.solvers._contact_kernel.certificate`): ``x`` clipped at 0 only within
+    the tolerance, ``w`` the gradient on the active bounds, and every bound called
+    active holding a zero force.  ``x`` and ``w`` are the two halves of one fresh
+    ``(2n,)`` buffer (``x.base is w.base``).
     """
-    P, q, A, G, h = qp.P, qp.q, qp.A, qp.G, qp.h
-    n = q.shape[0]
-    if A.shape[0] != 1 or G.shape[0] > 1 or qp.lb.any():
+    A, G = qp.A, qp.G
+    if A.shape[0] != 1 or G.shape[0] > 1 or not (qp.lb is _ZEROS or not qp.lb.any()):
         raise ValueError("exact_point needs a contact QP (one equality row, at most one "
                          "inequality row, lb = 0)")
+    n = qp.q.shape[0]
     has_ineq = G.shape[0] == 1
     a = A[0]
     gr = G[0] if has_ineq else a
     b0 = float(qp.b[0])
-    h0 = float(h[0]) if has_ineq else 0.0
+    h0 = float(qp.h[0]) if has_ineq else 0.0
     # sign tolerances in the units of each side (scale-invariant, as the certificate)
     tp = 1e-13 * max(abs(b0), abs(h0))
-    bounds = np.array(active[0], dtype=bool)
-    ineq = np.array(active[1], dtype=bool)
-    sol = np.empty(n + 1 + has_ineq)
+    bounds, ineq = active
+    if not (bounds.flags.writeable and ineq.flags.writeable):
+        bounds, ineq = bounds.copy(), ineq.copy()
+    sol = np.empty(n + 2)
     gl = np.empty(n)
-    status, _, amax, gmax = ck.solve_contact(P, q, a, b0, gr, h, has_ineq, tp, MAX_ITER,
-                                             bounds, ineq, sol, gl)
+    status, _, amax, gmax = ck.solve_contact(qp.P, qp.q, a, b0, gr, qp.h, has_ineq, tp,
+                                             MAX_ITER, bounds, ineq, sol, gl)
     if status == ck.DONE:
-        point = _certified(qp, sol[:n], float(sol[n]), float(sol[n + 1]) if has_ineq
-                           else 0.0, bounds, ineq, a, gr, amax, gmax, tolerance)
+        point = _certified(qp, sol[:n], float(sol[n]), float(sol[n + 1]), has_ineq, b0, h0,
+                           bounds, a, gr, amax, gmax, tolerance)
         if type(point) is tuple:
             return point
-    # the general method decides (from the set the caller gave)
+    # the general method decides (from the set the iteration reached)
     from .solvers.active_set import solve_active_set
 
     try:
-        x, y, z, _, (bounds, ineq), _, _ = solve_active_set(
-            qp, (np.array(active[0], bool), np.array(active[1], bool)))
+        x, y, z, _, (bounds, ineq), _, _ = solve_active_set(qp, (bounds, ineq))
     except np.linalg.LinAlgError as exc:
         if failures is not None:
             failures.append(f"{name}: polish failed ({exc})")
         return None
     point = _certified(qp, np.asarray(x, float), float(y[0]),
-                       float(z[0]) if has_ineq else 0.0, bounds, ineq, a, gr, amax, gmax,
-                       tolerance)
+                       float(z[0]) if has_ineq else 0.0, has_ineq, b0, h0, bounds, a, gr,
+                       amax, gmax, tolerance)
     if type(point) is tuple:
         return point
     if failures is not None:
@@ -280,15 +307,15 @@ def exact_point(qp, active, tolerance: float, failures: list | None = None,
     return None
 
 
-def _certified(qp, x_raw, y0, z0, bounds, ineq, a, gr, amax, gmax, tolerance):
-    """The point the certificate passes (a tuple), or the residuals' text if it fails."""
-    n = qp.n
-    has_ineq = qp.G.shape[0] == 1
-    x = np.empty(n)
-    w = np.empty(n)
+def _certified(qp, x_raw, y0, z0, has_ineq, b0, h0, bounds, a, gr, amax, gmax, tolerance):
+    """The point the certificate passes (a tuple), or the reason it fails (a str)."""
+    n = x_raw.shape[0]
+    xw = np.empty(2 * n)
+    x, w = xw[:n], xw[n:]
+    if not has_ineq:
+        z0 = 0.0
     primal, dual, comp, sp, sd, clip = ck.certificate(
-        x_raw, y0, z0, has_ineq, qp.q, float(qp.b[0]), float(qp.h[0]) if has_ineq else 0.0,
-        bounds, qp.P, a, gr, amax, gmax, x, w)
+        x_raw, y0, z0, has_ineq, qp.q, b0, h0, bounds, qp.P, a, gr, amax, gmax, x, w)
     if not max(primal, dual, comp, clip) <= tolerance:
         return (f"relative KKT residuals primal {primal:.1e}, dual {dual:.1e}, "
                 f"complementarity {comp:.1e}, negative part {clip:.1e}")

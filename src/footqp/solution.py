@@ -146,6 +146,13 @@ class ContactSolution:
         """
         n = N_RAYS
         xw = np.concatenate((x[: 2 * n], w[: 2 * n]))  # one copy, four read-only views
+        return cls._from_buffer(foot, xw, y, z, active_bounds, residuals, meta)
+
+    @classmethod
+    def _from_buffer(cls, foot, xw, y, z, active_bounds, residuals, meta):
+        """:meth:`from_kkt` given ``xw = [x, w]`` ``(4 N_RAYS,)``, a buffer nobody else
+        writes to (made read-only here and held, not copied)."""
+        n = N_RAYS
         xw.setflags(write=False)
         R, T, gap, slack = xw[:n], xw[n : 2 * n], xw[2 * n : 3 * n], xw[3 * n :]
         case = foot.case

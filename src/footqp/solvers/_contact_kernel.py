@@ -16,6 +16,8 @@ any backend) and :class:`footqp.PreparedFoot` share, so the two cannot drift apa
 * :func:`certificate`: the terms of :func:`footqp.problem.kkt_residual_arrays` (the
   one definition) written out for this shape (tests/test_certificates.py checks they
   agree);
+* :func:`detect_contact`: :func:`footqp.solvers.polish.detect_active_set`'s guess of
+  the active set from a backend's approximate answer (the polish's warm start);
 * :func:`determined`: :func:`footqp.formulation.determinate`'s rule (the reduced Hessian
   minus the threshold positive definite: one Cholesky), by the batch kernels' own
   :func:`._certificate_kernel.reduced_pd_sparse`.
@@ -36,8 +38,8 @@ from ..problem import MULTIPLIER_CAP
 from ._batch_kernel import DONE, SINGULAR, UNSETTLED, _lu_solve
 from ._certificate_kernel import reduced_pd_sparse
 
-__all__ = ["DONE", "SINGULAR", "UNSETTLED", "certificate", "determined", "sign_update",
-           "solve_contact"]
+__all__ = ["DONE", "SINGULAR", "UNSETTLED", "certificate", "detect_contact", "determined",
+           "sign_update", "solve_contact"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -245,3 +247,57 @@ def determined(P, Z, threshold):  # pragma: no cover
     Tt = np.empty((m, n))
     R = np.empty((m, m))
     return reduced_pd_sparse(P, Z, nz, count, threshold * scale, Pt, Tt, R)
+
+
+@numba.njit(cache=True, nogil=True)
+def detect_contact(x, w, z, P, q, gr, has_ineq, h0, data_scale, threshold, nb, ni):
+    """The active set a backend's approximate answer points to, for one contact QP: the
+    rule of :func:`footqp.solvers.polish.detect_active_set` (``lb = 0``) written out.
+
+    ``w`` (``z``) empty when the backend gives no bound (inequality) multipliers; fills
+    ``nb``, ``ni``; returns ``False`` (nothing filled) if ``x`` is not finite.  Bound
+    ``i`` is active when ``w_i / s_d > x_i / s_p`` (each side divided by its own scale:
+    ``s_p = max(max(|b|, |h|), |x|)``, ``s_d = max(|w|, |P x + q|)``), or without
+    multipliers when ``x_i < threshold s_p``; the inequality likewise with
+    ``z max|G| / max(|G'z|, |P x + q|)`` and the slack ``h - G x``.
+    """
+    n = x.shape[0]
+    tiny = 2.2250738585072014e-308
+    sp = data_scale
+    for i in range(n):
+        if not np.isfinite(x[i]):
+            return False
+        sp = max(sp, abs(x[i]))
+    sp = max(sp, tiny)
+    grad = 0.0
+    if w.shape[0] or (has_ineq and z.shape[0]):
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += P[i, j] * x[j]
+            grad = max(grad, abs(acc + q[i]))
+    if w.shape[0]:
+        sd = max(grad, tiny)
+        for i in range(n):
+            sd = max(sd, abs(w[i]))
+        for i in range(n):
+            nb[i] = w[i] / sd > x[i] / sp
+    else:
+        for i in range(n):
+            nb[i] = x[i] < threshold * sp
+    if has_ineq:
+        gx = 0.0
+        gmax = 0.0
+        for i in range(n):
+            gx += gr[i] * x[i]
+            gmax = max(gmax, abs(gr[i]))
+        slack = h0 - gx
+        if z.shape[0]:
+            gz = 0.0
+            for i in range(n):
+                gz = max(gz, abs(gr[i] * z[0]))
+            sd = max(gz, grad, tiny)
+            ni[0] = z[0] * gmax / sd > slack / sp
+        else:
+            ni[0] = slack < threshold * sp
+    return True

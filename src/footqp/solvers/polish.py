@@ -16,11 +16,16 @@ from ..problem import QuadraticProgram
 from ._base import SolverResult
 from .active_set import ActiveSet, solve_active_set
 
-__all__ = ["detect_active_set", "polish", "recover_multipliers"]
+__all__ = ["DETECT_THRESHOLD", "detect_active_set", "polish", "recover_multipliers"]
+
+
+#: Where a backend gives no multipliers: a variable (or slack) below this times the
+#: primal scale is taken to sit on its bound.
+DETECT_THRESHOLD = 1e-7
 
 
 def detect_active_set(
-    qp: QuadraticProgram, result: SolverResult, threshold: float = 1e-7
+    qp: QuadraticProgram, result: SolverResult, threshold: float = DETECT_THRESHOLD
 ) -> ActiveSet:
     """The active set an approximate answer points to (``threshold``: relative to the
     primal scale, where the backend gives no multipliers)."""
