@@ -11,12 +11,18 @@ so Clarabel's ``z`` is directly ``(y, z, w)`` in footqp's convention
 (``P x + q + A'y + G'z - w = 0``).
 
 Settings: Clarabel's defaults, except ``iterative_refinement_enable = False`` (pass
-``iterative_refinement_enable=True`` to restore it).  On footqp's test sets (paper,
-population, stiff, degenerate; scaled or not; low, default and high accuracy) the
-refinement of each KKT solve changed no status at the default accuracy, no polished
-active set and no polished answer (bit for bit), and the unpolished errors by less than
-0.1 %, while it cost a quarter of Clarabel's solve time (the foot's KKT systems are
-22 x 22 and, after footqp's scaling, well conditioned).
+``iterative_refinement_enable=True`` to restore it).  The refinement of each KKT solve
+cost a quarter of Clarabel's solve time on the foot (22 x 22 KKT systems, well
+conditioned after footqp's scaling) and bought nothing measurable: on footqp's test
+sets (paper, population of 1000, stiff, degenerate; scaled and unscaled; accuracy low,
+default and high) without it no success at any accuracy was lost (one unscaled stiff
+problem went from inaccurate to solved), no polished active set or polished answer
+changed (bit for bit), no problem's unpolished error grew by more than 0.02 %, and the
+iteration counts stayed the same at the default accuracy (+11 iterations over the 1000
+population problems at high accuracy).
+
+The matrices are handed over as Python lists and tuples (:class:`_CSC`), their values
+built by one compiled loop (:func:`footqp.solvers._qp_kernel.clarabel_data`).
 """
 
 from __future__ import annotations

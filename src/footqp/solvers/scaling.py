@@ -25,6 +25,12 @@ the T block goes to ~1, and the condition number of the scaled Hessian *grows*
 ADMM/first-order backends (OSQP, SCS) one to two digits.  The cost factor is
 ``c = 1 / max(1, mean column norm of D P D, |D q|_inf)`` as in OSQP.
 Multipliers map back as ``y = E y~ / c``, ``z = F z~ / c``, ``w = w~ / (c D)``.
+
+The default ``"hessian"`` scaling (problems of up to ``_qp_kernel.MAX_N`` = 128
+variables) and the unscaling run compiled
+(:func:`footqp.solvers._qp_kernel.ruiz_hessian`, :func:`~footqp.solvers._qp_kernel.unscale`):
+the numpy code below (:func:`_scale_qp`) is their definition, operation for operation;
+tests/test_scaling.py checks that they agree to 1e-14.
 """
 
 from __future__ import annotations
