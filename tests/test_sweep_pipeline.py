@@ -70,17 +70,24 @@ def _plain_table(schema, cols):
     return pa.Table.from_arrays(arrays, schema=schema)
 
 
-def test_pipelined_output_is_byte_for_byte_the_plain_writers(tmp_path, foot_params):
-    """run_sweep (write-behind, NumPy-buffer arrays, threaded CSV formatting) writes the
-    bytes of pyarrow's own writers fed block by block in one thread."""
+def test_pipelined_output_is_byte_for_byte_the_plain_writers(tmp_path, foot_params,
+                                                             monkeypatch):
+    """run_sweep (write-behind, NumPy-buffer arrays, threaded CSV formatting, row groups
+    gathered) writes the bytes of pyarrow's own writers fed in one thread."""
     cols = _mixed()
     names, blocks = _solved_blocks(foot_params, cols)
     meta = {"footqp.parameters": foot_params.name}
     schema = writers.parquet_schema(names, meta)
-    # Parquet: one ParquetWriter, one write_table per block
+    # Parquet: one ParquetWriter, the blocks gathered into row groups of ROW_GROUP_ROWS
     ref_pq = tmp_path / "ref.parquet"
+    monkeypatch.setattr(writers, "ROW_GROUP_ROWS", 250)  # several row groups, one partial
     with pq.ParquetWriter(ref_pq, schema, **writers.parquet_options(names)) as w:
-        for b in blocks:
+        for i in range(0, len(blocks), 3):  # 3 blocks of 100 rows reach 250
+            group = pa.concat_tables([_plain_table(schema, b) for b in blocks[i:i + 3]])
+            w.write_table(group, row_group_size=group.num_rows)
+    per_block = tmp_path / "per_block.parquet"
+    with pq.ParquetWriter(per_block, schema, **writers.parquet_options(names)) as w:
+        for b in blocks:  # one row group per block: the file before row groups were gathered
             w.write_table(_plain_table(schema, b))
     # CSV: the header by hand, then pyarrow's CSVWriter on the float table
     buf = io.BytesIO()
@@ -94,6 +101,8 @@ def test_pipelined_output_is_byte_for_byte_the_plain_writers(tmp_path, foot_para
         out = tmp_path / f"out{suffix}"
         run_sweep(foot_params, cols, out=out, chunk_size=CHUNK, progress=False)
         assert out.read_bytes() == ref, suffix
+    assert pq.ParquetFile(tmp_path / "out.parquet").metadata.num_row_groups == 3
+    assert pq.read_table(tmp_path / "out.parquet").equals(pq.read_table(per_block))
     # the stdlib engine writes the same text
     run_sweep(foot_params, cols, out=tmp_path / "std.csv", chunk_size=CHUNK, progress=False,
               csv_engine="stdlib")
@@ -339,3 +348,19 @@ def test_grid_and_mapping_sources_give_the_same_file(tmp_path, foot_params):
     run_sweep(foot_params, dict(b), out=tmp_path / "m.csv", chunk_size=64, progress=False)
     assert (tmp_path / "g.csv").read_bytes() == (tmp_path / "m.csv").read_bytes()
     assert os.path.getsize(tmp_path / "g.csv") > 0
+
+
+def test_grid_dataset_on_dask_builds_rows_on_the_workers(tmp_path, foot_params):
+    """With a grid, each task receives (grid, start, stop), not the rows: the parts read
+    back row for row as the serial single file."""
+    distributed = pytest.importorskip("distributed")
+    g = grid_table(beta_deg="-5:5:0.01", heel_height_cm="0,1.5", alpha_deg="10",
+                   metatarsals="flexible,rigid")
+    run_sweep(foot_params, g, out=tmp_path / "one.parquet", chunk_size=300, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        summary = run_sweep(foot_params, g, out=f"{tmp_path}/ds/", chunk_size=300,
+                            progress=False, scheduler=cluster.scheduler_address)
+    assert summary.rows == g.n_rows == 4004 and summary.workers == 2
+    assert len(list((tmp_path / "ds").iterdir())) == 14
+    assert pq.read_table(tmp_path / "ds").equals(pq.read_table(tmp_path / "one.parquet"))

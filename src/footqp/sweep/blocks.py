@@ -114,6 +114,11 @@ class Source:
         # the default columns of a block of m rows: built once, read-only, shared
         self._defaults: dict[tuple[str, int], np.ndarray] = {}
 
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_defaults"] = {}  # a cache: rebuilt where the source is used (a worker)
+        return state
+
     def where(self, index: int) -> str:
         """``"data row 3"`` (or ``"data row 3 (line 4)"`` for a CSV table), 0-based ``index``."""
         text = f"data row {index + 1}"

@@ -32,7 +32,8 @@ from .errors import SweepError
 from .tables import PARQUET_HINT
 from .writers import arrow_table, parquet_options, parquet_schema, partial_path
 
-__all__ = ["Dataset", "is_dataset_target", "pack_block", "solve_and_write", "unpack_block"]
+__all__ = ["Dataset", "is_dataset_target", "pack_block", "solve_and_write",
+           "solve_and_write_rows", "unpack_block"]
 
 _PART = re.compile(r"^part-(\d{6})\.parquet$")
 
@@ -121,6 +122,17 @@ def solve_and_write(params, block, start, joint_columns, folder, index, names, m
     residual = float(np.max(res["kkt_residual"])) if n_ok else 0.0
     kept = {k: cols[k] for k in keep_columns}
     return n_ok, err, counts, fallback, residual, kept
+
+
+def solve_and_write_rows(params, source, start, stop, joint_columns, folder, index, names,
+                         metadata, keep_columns=()):
+    """:func:`solve_and_write` of rows ``start..stop-1`` of ``source`` (a Dask task).
+
+    ``source`` is a :class:`~footqp.sweep.blocks.Source` over a grid, sent to every
+    worker once: the task builds its own rows instead of receiving them.
+    """
+    return solve_and_write(params, source.block(start, stop), start, joint_columns, folder,
+                           index, names, metadata, keep_columns)
 
 
 class Dataset:

@@ -27,11 +27,17 @@ from ..parameters import N_RAYS, FootParameters
 from .blocks import Source, row_exception, solve_block
 from .columns import CATEGORICAL_COLUMNS, NUMERIC_COLUMNS, is_joint_column, result_columns
 from .dask_ import check_scheduler, check_workers, dask_client, run_distributed
-from .dataset import Dataset, is_dataset_target, pack_block, solve_and_write
+from .dataset import (
+    Dataset,
+    is_dataset_target,
+    pack_block,
+    solve_and_write,
+    solve_and_write_rows,
+)
 from .errors import SweepError, SweepInterrupted
 from .pipeline import WriteBehind
 from .tables import PARQUET_HINT, table_format
-from .writers import TableWriter, check_target, partial_path
+from .writers import ROW_GROUP_ROWS, TableWriter, check_target, partial_path
 
 __all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_ROWS", "MAX_CHUNK", "PLOT_SUFFIXES", "SweepSummary",
            "run_sweep"]
@@ -337,7 +343,10 @@ def run_sweep(
             else:
                 writer = TableWriter(out, fmt, names, csv_engine=csv_engine, metadata=metadata)
                 # block k is written in a thread while block k+1 is solved (write-behind)
-                pipe = WriteBehind(writer.write, "stdout" if out is None else repr(os.fspath(out)))
+                # queue room for a Parquet row group: solving goes on while one is encoded
+                depth = 2 if fmt == "csv" else max(2, min(8, -(-ROW_GROUP_ROWS // chunk_size)))
+                pipe = WriteBehind(writer.write, "stdout" if out is None else repr(os.fspath(out)),
+                                   depth=depth)
 
             def account(n_ok, counts, fallback, residual, kept):
                 for k, c in counts.items():
@@ -370,23 +379,35 @@ def run_sweep(
                     raise row_exception(err, source.where(err["index"]))
                 done["blocks"] = index + 1
 
+            distributed = scheduler is not None or workers is not None
+            if distributed:
+                client, cluster = dask_client(scheduler, workers)
             if dataset:
                 kept_cols = keep_names if keep is not None else ()
                 task, sink = solve_and_write, emit_part
-                ship = (pack_block if scheduler is not None or workers is not None
-                        else lambda b: b)  # text columns as codes to a worker
-                items = ((i, (ship(block), start, source.joint_columns, writer.folder, i,
-                              names, metadata, kept_cols))
-                         for i, (start, block) in enumerate(_blocks(source, int(chunk_size))))
+                if distributed and source.shape is not None:
+                    # a grid: every worker gets the grid once and builds its own rows
+                    # (shipping 65,536 rows x 17 inputs per task cost the client a core)
+                    task = solve_and_write_rows
+                    remote = client.scatter(source, broadcast=True)
+                    items = ((i, (remote, start, min(source.n, start + int(chunk_size)),
+                                  source.joint_columns, writer.folder, i, names, metadata,
+                                  kept_cols))
+                             for i, start in enumerate(range(0, source.n, int(chunk_size))))
+                else:
+                    ship = pack_block if distributed else (lambda b: b)  # text as codes
+                    items = ((i, (ship(block), start, source.joint_columns, writer.folder, i,
+                                  names, metadata, kept_cols))
+                             for i, (start, block) in enumerate(_blocks(source,
+                                                                        int(chunk_size))))
             else:
                 task, sink = solve_block, emit
                 items = ((block, (block, start, source.joint_columns))
                          for start, block in _blocks(source, int(chunk_size)))
-            if scheduler is None and workers is None:
+            if not distributed:
                 for tag, args in items:
                     sink(tag, task(params, *args))
             else:
-                client, cluster = dask_client(scheduler, workers)
                 n_workers = run_distributed(client, task, params, items, sink)
             bar.close()
             with sig.held():  # all or nothing: no signal between the rename and the return

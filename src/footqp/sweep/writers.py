@@ -37,6 +37,10 @@ from .tables import PARQUET_HINT
 __all__ = ["TableWriter", "partial_path"]
 
 _STRINGS = {*CATEGORICAL_COLUMNS, "status"}
+#: Rows per Parquet row group: blocks are gathered to this size.  The writer keeps
+#: ~23 kB of metadata per row group until the footer is written: a row group per
+#: 8192-row block made that 28 MB for 10^7 rows (growing with the table).
+ROW_GROUP_ROWS = 65536
 
 
 def partial_path(out) -> str:
@@ -197,6 +201,8 @@ class TableWriter:
         self._w = None
         self._arrow_csv = False
         self._pool = None
+        self._pending: list = []  # Parquet: record batches of the row group being gathered
+        self._pending_rows = 0
         self._done = False
         self._strings = [k in _STRINGS for k in self.names]
         if fmt == "parquet":
@@ -273,12 +279,23 @@ class TableWriter:
         m = len(columns[self.names[0]]) if self.names else 0
         if self.fmt == "parquet":
             if m:
-                self._w.write_batch(record_batch(self.schema, columns))
+                self._pending.append(record_batch(self.schema, columns))
+                self._pending_rows += m
+                if self._pending_rows >= ROW_GROUP_ROWS:
+                    self._flush()
         elif self._arrow_csv:  # the block's text, then one write
             self._write_all(self._csv_text(record_batch(self.schema, columns)))
         elif m:
             self._write_stdlib(columns, m)
         self.rows += m
+
+    def _flush(self) -> None:
+        """Write the gathered blocks as one Parquet row group."""
+        if not self._pending:
+            return
+        table = self._pa.Table.from_batches(self._pending, schema=self.schema)
+        self._pending, self._pending_rows = [], 0
+        self._w.write_table(table, row_group_size=table.num_rows)
 
     def _csv_text(self, batch):
         """The CSV text of a block, as pyarrow's CSV writer gives it.
@@ -345,7 +362,10 @@ class TableWriter:
         if self._pool is not None:
             self._pool.shutdown()
         if self.fmt == "parquet":
-            self._w.close()
+            try:
+                self._flush()  # the last row group: every row accepted is in the file
+            finally:
+                self._w.close()
         if self._file is None:
             sys.stdout.flush()
 
