@@ -19,7 +19,10 @@ Measured in one run (medians over many repeats, after warm-up):
     of one 11 x 11 system timed in the same rounds; median over rounds of each ratio):
     ``assemble(params, case)`` <= 4 t0, ``footqp.solve(params, case, solver="active-set")``
     <= 12 t0, the default ``footqp.solve(params, case)`` <= 40 t0 (with a breakdown),
-    ``PreparedFoot.solve()`` <= 4 t0, ``solve_arrays`` <= 3 t0.
+    ``PreparedFoot.solve()`` <= 4 t0, ``solve_arrays`` <= 3 t0; and the default path's
+    pieces that are not Clarabel's (QP build, determinacy check, polish, result).
+(t2) numba's first-call time of ``footqp.solve``'s compiled kernels in a fresh process,
+    with an empty cache (compiling) and with the cache on disk.
 
 Usage::
 
@@ -217,7 +220,6 @@ def main(argv=None) -> int:
                  "met" if t_solve <= 150e-6 else "MISSED"))
     # where the default path's time goes
     from footqp.solvers import solve_qp
-    from footqp.solvers.polish import polish
     from footqp.solvers.scaling import scale_qp
 
     qp = contact_qp(foot)
@@ -227,7 +229,11 @@ def main(argv=None) -> int:
     results = [solve_qp(qp, "clarabel") for _ in range(51)]
     t_setup = float(np.median([r.setup_time for r in results]))
     t_csolve = float(np.median([r.solve_time for r in results]))
-    t_polish = per_call(lambda: polish(qp, results[0]), repeats=args.repeats)
+    from footqp.contact import _detected, exact_point
+
+    # the polish footqp.solve runs: the compiled warm start and iteration, certified
+    t_polish = per_call(lambda: exact_point(qp, _detected(qp, results[0]), 1e-10),
+                        repeats=args.repeats)
     figs.update(qp=t_qp, scale=t_scale, backend=t_backend, polish=t_polish)
     rows.append(("(c) ... of which: contact_qp (with determinacy check) / Ruiz scaling / "
                  "solve_qp('clarabel') incl. scaling [Clarabel setup / Clarabel solve] / "
@@ -255,6 +261,31 @@ def main(argv=None) -> int:
     def piece_qp():
         return contact_qp(footqp.assemble(params, next(pieces_pool)), check=False)
 
+    # the polish and the result of the default path, on new cases solved by Clarabel
+    # beforehand (the polish keeps nothing between calls, so the pool is cycled)
+    import itertools
+
+    from footqp.solution import ContactSolution
+
+    solved = []
+    for c in new_cases(400, seed=3):
+        f = footqp.assemble(params, c)
+        q_ = f.contact_problem
+        solved.append((f, q_, solve_qp(q_, "clarabel", check=False)))
+    points = [(f, exact_point(q_, _detected(q_, r_), 1e-10)) for f, q_, r_ in solved]
+    cyc_solved, cyc_points = itertools.cycle(solved), itertools.cycle(points)
+    meta = dict(status="solved", raw_status="solved", solver="clarabel+polish",
+                setup_time=0.0, solve_time=0.0, polish_time=0.0, polish_change=0.0,
+                polished=True)
+
+    def piece_polish():
+        _, q_, r_ = next(cyc_solved)
+        return exact_point(q_, _detected(q_, r_), 1e-10)
+
+    def piece_solution():
+        f, (x_, y_, z_, w_, b_, res_) = next(cyc_points)
+        return ContactSolution.from_kkt(f, x_, y_, z_, w_, b_, res_, **meta)
+
     fns = {
         "assemble": lambda: footqp.assemble(params, nxt()),
         "solve_active": lambda: footqp.solve(params, nxt(), solver="active-set"),
@@ -265,9 +296,12 @@ def main(argv=None) -> int:
         "determinacy": lambda: check_determinate(footqp.assemble(params, nxt())),
         "scale": lambda: scale_qp(piece_qp()),
         "clarabel": lambda: clarabel_solve(scale_qp(piece_qp())[0]),
+        "polish": piece_polish,
+        "solution": piece_solution,
     }
     inner = {k: 40 for k in fns}
-    inner.update(assemble=200, prepared_solve=200, solve_arrays=500)
+    inner.update(assemble=200, prepared_solve=200, solve_arrays=500, polish=200,
+                 solution=200)
     r = ratios_to_t0(fns, lambda: np.linalg.solve(N24, s24), rounds=args.rounds, inner=inner)
     t0v = r["t0"][0]
     # the pieces include their own assembly (and QP build): take those off
@@ -297,7 +331,43 @@ def main(argv=None) -> int:
                  f"{asm:.1f} / {qpb - asm:.1f} / {r['determinacy'][1] - asm:.1f} / "
                  f"{r['scale'][1] - qpb:.1f} / {r['clarabel'][1] - r['scale'][1]:.1f}",
                  "-", "-"))
+    rows.append(("(t1) ... of the default path, not Clarabel's, in t0: QP build + "
+                 "determinacy check / polish (compiled warm start, active-set iteration "
+                 "and certificate on the returned data) / ContactSolution",
+                 f"{qpb - asm + r['determinacy'][1] - asm:.1f} / {r['polish'][1]:.1f} / "
+                 f"{r['solution'][1]:.1f} ({(r['polish'][0]) * 1e6:.1f} / "
+                 f"{r['solution'][0] * 1e6:.1f} us)", "-", "-"))
     figs.update({f"t1_{k}": v[1] for k, v in r.items()})
+
+    # ------------------------------------------------ (t2) numba first-call time
+    # a fresh process with an empty numba cache (it compiles footqp.solve's kernels)
+    # and then with that cache (it loads them): the first footqp.solve of each path
+    import tempfile
+
+    first = ("import time; t = time.perf_counter(); import footqp; "
+             "from footqp.cases import paper_case; p = footqp.load_parameters(); "
+             "t1 = time.perf_counter(); footqp.solve(p, paper_case(24), solver='active-set'); "
+             "t2 = time.perf_counter(); footqp.solve(p, paper_case(17)); "
+             "t3 = time.perf_counter(); print(t1 - t, t2 - t1, t3 - t2)")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        compile_s = [float(v) for v in subprocess.run(
+            [sys.executable, "-c", first], capture_output=True, text=True, env=env,
+            check=True).stdout.split()]
+        cached_s = [float(v) for v in subprocess.run(
+            [sys.executable, "-c", first], capture_output=True, text=True, env=env,
+            check=True).stdout.split()]
+    print(f"first footqp.solve in a fresh process: active-set {compile_s[1]:.2f} s "
+          f"compiling, {cached_s[1]:.2f} s from the cache; default after it "
+          f"{compile_s[2]:.2f} / {cached_s[2]:.2f} s", flush=True)
+    rows.append(("(t2) numba, first footqp.solve(params, case 24, solver='active-set') in a "
+                 "fresh process: empty cache (compiling) / with the cache (imports excluded)",
+                 f"{compile_s[1]:.2f} s / {cached_s[1]:.2f} s", "-", "-"))
+    rows.append(("(t2) ... then the first default footqp.solve (Clarabel + polish) in that "
+                 "process: empty cache / with the cache",
+                 f"{compile_s[2]:.2f} s / {cached_s[2]:.2f} s", "-", "-"))
+    figs.update(compile_active=compile_s[1], cached_active=cached_s[1],
+                compile_default=compile_s[2], cached_default=cached_s[2])
 
     # -------------------------------------------------------------------- (d)
     script = Path(sys.executable).with_name("footqp")
@@ -363,6 +433,14 @@ def main(argv=None) -> int:
         "dominates).",
         "- (c) `footqp.solve` default path: Ruiz scaling, Clarabel, unscaling, exact polish on "
         "the active set, KKT certificate, `ContactSolution`.",
+        "- (t1) `footqp.solve(..., solver='active-set')` and the polish after any backend "
+        "run one compiled active-set iteration on the new case's contact QP "
+        "(`footqp/solvers/_contact_kernel.py`, warm-started from the backend's answer when "
+        "polishing), certify its point on the returned data, and hand a point that does "
+        "not settle or fails to the general method (`solvers/active_set.py`).",
+        "- (t2) the compiled kernels are cached on disk (numba `cache=True`); numba's own "
+        "first use in a process (its import and the loading of a cached function) is part "
+        "of (d).",
         "- (d) whole-process time includes interpreter start-up and imports; the console "
         "script is run directly (not through a pyenv shim).",
     ]
