@@ -9,9 +9,15 @@ On one grid of ``--n`` load cases (beta over [-5, 5] deg x heel height 0..9 cm, 
 * ``run_sweep`` to one CSV file, pyarrow engine (the default; target <= 2x);
 * ``run_sweep`` to CSV with the stdlib engine (``--stdlib``; no target).
 
+With ``--memory 1000000,10000000`` it also measures, in a fresh process per size and
+format, the peak RSS of a sweep over the peak after the imports and a small warm-up
+sweep (the increment must not grow with the rows), and which heavy modules the
+sweep path imported.
+
 Usage::
 
     python benchmarks/bench_sweep.py [--n 1000000] [--repeats 3] [--stdlib]
+                                     [--memory 1000000,10000000]
 
 Prints the figures and writes its section of ``benchmarks/results/sweep.md``
 (``bench_dask.py`` writes the other section of that file).
@@ -20,9 +26,11 @@ Prints the figures and writes its section of ``benchmarks/results/sweep.md``
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -59,7 +67,52 @@ def write_section(path: Path, tag: str, lines: list[str]) -> None:
     path.write_text(text)
 
 
+#: Modules a sweep should not need (numba imports scipy and scipy.linalg itself).
+HEAVY = ("numba", "scipy", "pyarrow", "pandas", "matplotlib", "cvxpy", "clarabel", "osqp",
+         "distributed")
+
+
+def probe(n: int, fmt: str, folder: str) -> dict:
+    """In this (fresh) process: peak RSS after imports + a warm-up sweep, then of the sweep."""
+    import resource
+
+    params = footqp.load_parameters()
+    run_sweep(params, grid(20_000), out=os.path.join(folder, "warm." + fmt), progress=False)
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    t = time.perf_counter()
+    g = grid(n)
+    run_sweep(params, g, out=os.path.join(folder, "big." + fmt), progress=False)
+    elapsed = time.perf_counter() - t
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {"rows": g.n_rows, "fmt": fmt, "base_mb": base, "peak_mb": peak,
+            "seconds": elapsed, "imported": [m for m in HEAVY if m in sys.modules]}
+
+
+def memory_rows(sizes: list[int], tmp: str | None) -> list[list[str]]:
+    rows = []
+    for fmt in ("parquet", "csv"):
+        for n in sizes:
+            folder = tempfile.mkdtemp(prefix="footqp-bench-mem-", dir=tmp)
+            try:
+                got = subprocess.run([sys.executable, os.path.abspath(__file__), "--probe",
+                                      str(n), fmt, folder], capture_output=True, text=True,
+                                     check=True)
+            finally:
+                shutil.rmtree(folder, ignore_errors=True)
+            r = json.loads(got.stdout.strip().splitlines()[-1])
+            print(f"  memory {fmt} {r['rows']:,} rows: imports + warm-up {r['base_mb']:.0f} MB, "
+                  f"sweep peak {r['peak_mb']:.0f} MB", flush=True)
+            rows.append([fmt, f"{r['rows']:,}", f"{r['base_mb']:.0f}", f"{r['peak_mb']:.0f}",
+                         f"{r['peak_mb'] - r['base_mb']:.0f}", f"{r['seconds']:.1f}",
+                         ", ".join(r["imported"])])
+    return rows
+
+
 def main(argv=None) -> int:
+    given_argv = sys.argv[1:] if argv is None else list(argv)
+    if given_argv[:1] == ["--probe"]:
+        print(json.dumps(probe(int(given_argv[1]), given_argv[2], given_argv[3])))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=1_000_000, help="grid rows (about)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each")
@@ -67,6 +120,8 @@ def main(argv=None) -> int:
     ap.add_argument("--stdlib", action="store_true", help="also time the stdlib CSV engine")
     ap.add_argument("--tmp", default=None, help="folder for the output files")
     ap.add_argument("--out", type=Path, default=RESULTS, help="results folder")
+    ap.add_argument("--memory", default=None, metavar="N1,N2",
+                    help="also measure the peak memory of sweeps of these sizes")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     params = footqp.load_parameters()
@@ -143,6 +198,18 @@ def main(argv=None) -> int:
         "building the input blocks, solving, the output columns, writing to a temporary "
         "file, fsync and the rename.",
     ]
+    if args.memory:
+        sizes = [int(float(x)) for x in args.memory.split(",") if x.strip()]
+        lines += [
+            "",
+            "Peak memory (`ru_maxrss`), each sweep in a fresh process, over the peak after the "
+            "imports and a 20,000-row warm-up sweep (the increment is what the sweep itself "
+            "holds: it must not grow with the rows):",
+            "",
+            *md_table(["format", "rows", "imports + warm-up (MB)", "sweep peak (MB)",
+                       "increment (MB)", "sweep (s)", "heavy modules imported"],
+                      memory_rows(sizes, args.tmp)),
+        ]
     write_section(args.out / RESULTS_FILE, "bench_sweep", lines)
     print(f"wrote {args.out / RESULTS_FILE}")
     return 0

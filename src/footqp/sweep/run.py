@@ -3,8 +3,10 @@
 The order of events: every argument is checked (output path, format, the size
 of the table, workers, scheduler, plot column) before anything is solved or
 written; blocks are solved (:mod:`footqp.sweep.blocks`, locally or as Dask
-tasks) and appended to a temporary file beside the output; on success the file
-is renamed into place, on an error or an interruption it is kept as
+tasks) and appended to a temporary file beside the output by a writer thread
+(:mod:`footqp.sweep.pipeline`: block k is written while block k+1 is solved; the
+thread is joined, every queued block written whole, before the output is renamed
+or kept); on success the file is renamed into place, on an error or an interruption it is kept as
 ``<out>.partial`` with the rows solved (the error message says so).  SIGTERM is
 handled like SIGINT (main thread only): the writer is closed (a Parquet file
 gets its footer) and :class:`~footqp.sweep.SweepInterrupted` is raised.

@@ -10,7 +10,8 @@ closed file: a Parquet footer is written) or removes the temporary file when
 nothing was written.  CSV to stdout is streamed (no file to protect).
 
 CSV is plain: the header is the column names, numbers are written so that they
-read back to the same double, NaN is an empty cell.  Parquet stores each
+read back to the same double (pyarrow's shortest round-trip digits; the stdlib
+engine writes the same text), NaN is an empty cell.  Parquet stores each
 column's unit in its field metadata (``unit``) and all of them, as JSON, in the
 schema metadata under ``footqp.units``.
 """
@@ -270,9 +271,13 @@ class TableWriter:
     def write(self, columns: Mapping[str, np.ndarray]) -> None:
         """Append rows (every column of :attr:`names`, equal lengths).
 
-        SIGINT and SIGTERM are held back while a block is written, so an
-        interruption lands between blocks: the file always ends with a whole block
-        and :attr:`rows` counts exactly the rows in it.
+        :func:`~footqp.sweep.run_sweep` calls this in its writer thread
+        (:mod:`footqp.sweep.pipeline`), which signals never interrupt: a block is
+        written whole.  Parquet gathers blocks into row groups of
+        :data:`ROW_GROUP_ROWS` rows; :meth:`commit` / :meth:`abort` write the last
+        one, so :attr:`rows` counts exactly the rows in the finished file.  A CSV
+        block is formatted in memory and written in one call, cut back if that
+        call fails.
         """
         if self._done:
             raise SweepError("the table writer is closed")
