@@ -10,6 +10,8 @@ numbers; tests/test_scaling.py checks them against the numpy references.
 
 from __future__ import annotations
 
+import functools
+
 try:
     import numba
 except ImportError as exc:  # pragma: no cover - numba is a core dependency
@@ -18,7 +20,7 @@ except ImportError as exc:  # pragma: no cover - numba is a core dependency
     ) from exc
 import numpy as np
 
-__all__ = ["MAX_N", "clarabel_data", "convexity", "ruiz_hessian", "unscale"]
+__all__ = ["MAX_N", "clarabel_data", "convexity", "ruiz_hessian", "ruiz_layout", "unscale"]
 
 
 #: Largest ``n`` of :func:`ruiz_hessian` (numpy sums at most 128 terms without recursion).
@@ -65,21 +67,53 @@ def _row_factors(M, D, out):  # pragma: no cover
         out[j] = 1.0 / np.sqrt(r if r > 0.0 else 1.0)
 
 
+@functools.lru_cache(maxsize=16)
+def ruiz_layout(n: int, me: int, mi: int) -> tuple[int, ...]:
+    """Offsets of :func:`ruiz_hessian`'s output: ``P~ (n x n), q~ (n), A~ (me x n),
+    b~ (me), G~ (mi x n), h~ (mi), lb~ (n), D (n), E (me), F (mi)``, end to end; the
+    last offset is the length (a constant per shape)."""
+    sizes = (n * n, n, me * n, me, mi * n, mi, n, n, me, mi)
+    out = [0]
+    for k in sizes:
+        out.append(out[-1] + k)
+    return tuple(out)
+
+
 @numba.njit(cache=True)
 def ruiz_hessian(P, q, A, b, G, h, lb, iterations):  # pragma: no cover
     """:func:`footqp.solvers.scaling._scale_qp` with ``method="hessian"``, for
     ``1 <= n <= MAX_N``.
 
-    Returns ``(c P~, c q~, A~, b~, G~, h~, lb~, D, E, F, c)``: the scaled problem's data
-    and the factors of :class:`~footqp.solvers.scaling.Scaling`."""
+    Returns ``(out, c)``: ``out`` holds ``c P~, c q~, A~, b~, G~, h~, lb~`` (the scaled
+    problem's data) and ``D, E, F`` (the factors of
+    :class:`~footqp.solvers.scaling.Scaling`) end to end, as :func:`ruiz_layout` lays
+    them out (one array: each array numba hands back costs ~0.6 us)."""
     n = q.shape[0]
     me = A.shape[0]
     mi = G.shape[0]
-    D = np.empty(n)
+    out = np.empty(n * n + 3 * n + (me + mi) * (n + 2))
+    o = n * n
+    Ps = out[:o].reshape((n, n))
+    qs = out[o:o + n]
+    o += n
+    As = out[o:o + me * n].reshape((me, n))
+    o += me * n
+    bs = out[o:o + me]
+    o += me
+    Gs = out[o:o + mi * n].reshape((mi, n))
+    o += mi * n
+    hs = out[o:o + mi]
+    o += mi
+    lbs = out[o:o + n]
+    o += n
+    D = out[o:o + n]
+    o += n
+    E = out[o:o + me]
+    o += me
+    F = out[o:o + mi]
     for i in range(n):  # Jacobi: 1/sqrt(diag P) where positive, else 1
         d = P[i, i]
         D[i] = 1.0 / np.sqrt(d) if d > 0.0 else 1.0
-    Ps = np.empty((n, n))
     col = np.empty(n)
     final = False  # Ps = D P D with the final D
     for _ in range(iterations):
@@ -102,15 +136,12 @@ def ruiz_hessian(P, q, A, b, G, h, lb, iterations):  # pragma: no cover
         for i in range(n):
             D[i] = min(max(D[i], 1e-4), 1e4)
         final = False
-    E = np.ones(me)
-    F = np.ones(mi)
     _row_factors(A, D, E)
     _row_factors(G, D, F)
     if not final:
         for i in range(n):
             for j in range(n):
                 Ps[i, j] = D[i] * P[i, j] * D[j]
-    qs = np.empty(n)
     qmax = 0.0
     for i in range(n):
         qs[i] = D[i] * q[i]
@@ -125,22 +156,17 @@ def ruiz_hessian(P, q, A, b, G, h, lb, iterations):  # pragma: no cover
         qs[i] = c * qs[i]
         for j in range(n):
             Ps[i, j] = c * Ps[i, j]
-    As = np.empty((me, n))
-    bs = np.empty(me)
     for j in range(me):
         bs[j] = E[j] * b[j]
         for i in range(n):
             As[j, i] = E[j] * A[j, i] * D[i]
-    Gs = np.empty((mi, n))
-    hs = np.empty(mi)
     for j in range(mi):
         hs[j] = F[j] * h[j]
         for i in range(n):
             Gs[j, i] = F[j] * G[j, i] * D[i]
-    lbs = np.empty(n)
     for i in range(n):
         lbs[i] = lb[i] / D[i]
-    return Ps, qs, As, bs, Gs, hs, lbs, D, E, F, c
+    return out, c
 
 
 @numba.njit(cache=True)
@@ -215,18 +241,17 @@ def convexity(P):  # pragma: no cover
 
 @numba.njit(cache=True)
 def unscale(D, E, F, c, x, y, z, w):  # pragma: no cover
-    """:meth:`footqp.solvers.scaling.Scaling.unscale`'s arrays: ``(D x, E y / c,
-    F z / c, w / (c D))``, each product in numpy's order."""
+    """:meth:`footqp.solvers.scaling.Scaling.unscale`'s arrays ``D x, E y / c, F z / c,
+    w / (c D)`` (each product in numpy's order), end to end in one array."""
     n = x.shape[0]
-    xo = np.empty(n)
-    wo = np.empty(n)
+    me = y.shape[0]
+    mi = z.shape[0]
+    out = np.empty(2 * n + me + mi)
     for i in range(n):
-        xo[i] = D[i] * x[i]
-        wo[i] = w[i] / (c * D[i])
-    yo = np.empty(y.shape[0])
-    for j in range(y.shape[0]):
-        yo[j] = E[j] * y[j] / c
-    zo = np.empty(z.shape[0])
-    for j in range(z.shape[0]):
-        zo[j] = F[j] * z[j] / c
-    return xo, yo, zo, wo
+        out[i] = D[i] * x[i]
+        out[n + me + mi + i] = w[i] / (c * D[i])
+    for j in range(me):
+        out[n + j] = E[j] * y[j] / c
+    for j in range(mi):
+        out[n + me + j] = F[j] * z[j] / c
+    return out

@@ -42,7 +42,7 @@ import numpy as np
 from ..problem import QuadraticProgram
 from ._base import SolverResult
 from ._qp_kernel import MAX_N as _COMPILED_MAX_N
-from ._qp_kernel import ruiz_hessian
+from ._qp_kernel import ruiz_hessian, ruiz_layout
 from ._qp_kernel import unscale as _unscale_kernel
 
 __all__ = ["Scaling", "scale_qp"]
@@ -69,7 +69,10 @@ class Scaling:
                 and len(x) == len(w) == len(self.D) and len(y) == len(self.E)
                 and len(z) == len(self.F)):
             # the same four products in one compiled call
-            x, y, z, w = _unscale_kernel(self.D, self.E, self.F, self.c, x, y, z, w)
+            n, me = len(x), len(y)
+            buf = _unscale_kernel(self.D, self.E, self.F, self.c, x, y, z, w)
+            k = n + me + len(z)
+            x, y, z, w = buf[:n], buf[n:n + me], buf[n + me:k], buf[k:]
         else:
             x = self.D * x
             y = None if y is None else self.E * y / self.c
@@ -109,13 +112,16 @@ def _scale_hessian_compiled(qp: QuadraticProgram, iterations: int):
     """:func:`_scale_qp` with ``method="hessian"``, in one compiled call
     (:func:`footqp.solvers._qp_kernel.ruiz_hessian`: the same operations, ~30x faster
     on the foot's 10 variables)."""
-    P, q, A, b, G, h, lb, D, E, F, c = ruiz_hessian(
-        qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb, int(iterations))
-    for a in (P, q, A, b, G, h, lb, D, E, F):
-        a.setflags(write=False)
-    out = QuadraticProgram._trusted(P, q, A, b, G, h, lb, qp.names, qp.name)
+    n, me, mi = qp.n, qp.m_eq, qp.m_in
+    buf, c = ruiz_hessian(qp.P, qp.q, qp.A, qp.b, qp.G, qp.h, qp.lb, int(iterations))
+    buf.setflags(write=False)  # and with it every view below
+    o = ruiz_layout(n, me, mi)
+    out = QuadraticProgram._trusted(
+        buf[: o[1]].reshape(n, n), buf[o[1]:o[2]], buf[o[2]:o[3]].reshape(me, n),
+        buf[o[3]:o[4]], buf[o[4]:o[5]].reshape(mi, n), buf[o[5]:o[6]], buf[o[6]:o[7]],
+        qp.names, qp.name)
     scaling = object.__new__(Scaling)  # frozen: its fields set once, here
-    scaling.__dict__.update(D=D, E=E, F=F, c=c)
+    scaling.__dict__.update(D=buf[o[7]:o[8]], E=buf[o[8]:o[9]], F=buf[o[9]:o[10]], c=c)
     return out, scaling
 
 
