@@ -150,12 +150,16 @@ class BatchSolution:
         return cls(**out)
 
 
+#: The solver's arrays :func:`solve_many` preallocates for the whole batch.
+_KKT_OUT = ("x", "y", "z", "w", "residual", "iterations", "fallback")
+
 #: Most shared KKT caches (one per foot: heel height and alpha) kept across chunks.
 _FEET_CACHED = 256
 
 
-def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache) -> BatchKKT:
-    """Solve the rows of each distinct foot with that foot's shared KKT inverses."""
+def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache, out=None) -> BatchKKT:
+    """Solve the rows of each distinct foot with that foot's shared KKT inverses (one
+    foot: into ``out``, as :func:`footqp.solvers.batch.solve_batch`)."""
     if which.min() == which.max():  # one foot: its rows in order
         order, cuts = np.arange(len(which)), np.zeros(0, np.intp)
     else:
@@ -172,7 +176,7 @@ def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache) -> BatchK
             P = hessian(first[g : g + 1])[0]
             shared = cache[key] = SharedKKT(P, A, G)
         if len(rows) == q.shape[0]:  # one foot: its rows in order, nothing to regroup
-            return solve_batch(shared.P, q, A, b, G, hh, shared=shared)
+            return solve_batch(shared.P, q, A, b, G, hh, shared=shared, out=out)
         parts.append((rows, solve_batch(shared.P, q[rows], A, b[rows], G, hh[rows],
                                         shared=shared)))
     m = q.shape[0]
@@ -286,6 +290,47 @@ def iter_solve_many(
     :class:`~footqp.errors.LoadCaseError` naming the row and column after the
     chunks before it have been yielded.
     """
+    yield from _iter_chunks(
+        params,
+        heel_height_cm=heel_height_cm,
+        beta_deg=beta_deg,
+        alpha_deg=alpha_deg,
+        joint_alpha_deg=joint_alpha_deg,
+        heel_load=heel_load,
+        moment=moment,
+        floor_offset_cm=floor_offset_cm,
+        metatarsals=metatarsals,
+        kinematics=kinematics,
+        metatarsal_model=metatarsal_model,
+        chunk_size=chunk_size,
+        tolerance=tolerance,
+        n_points=n_points,
+        jacobian=jacobian,
+    )
+
+
+def _iter_chunks(
+    params: FootParameters,
+    *,
+    heel_height_cm=0.0,
+    beta_deg=0.0,
+    alpha_deg=None,
+    joint_alpha_deg=None,
+    heel_load=None,
+    moment=None,
+    floor_offset_cm=None,
+    metatarsals: str = "flexible",
+    kinematics: str = "paper",
+    metatarsal_model: str = "printed",
+    chunk_size: int = DEFAULT_CHUNK,
+    tolerance: float = BATCH_TOLERANCE,
+    n_points: int = DEFAULT_QUADRATURE_POINTS,
+    jacobian=None,
+    out: dict | None = None,
+) -> Iterator[BatchSolution]:
+    """:func:`iter_solve_many`; with ``out`` (whole-batch arrays ``x, y, z, w,
+    residual, iterations, fallback, M, R0, floor, heel_gap`` of :func:`solve_many`) each
+    chunk is solved into its rows of those arrays and yielded as views of them."""
     if not isinstance(params, FootParameters):
         raise TypeError(f"params must be FootParameters, got {type(params).__name__}")
     for name, value, allowed in (
@@ -344,6 +389,8 @@ def iter_solve_many(
         stop = min(n, start + int(chunk_size))
         sl = slice(start, stop)
         m = stop - start
+        dest = None if out is None else {k: v[sl] for k, v in out.items()}
+        into = None if dest is None else {k: dest[k] for k in _KKT_OUT}
         h = np.asarray(cols["heel_height_cm"][sl], float)
         beta = np.asarray(cols["beta_deg"][sl], float)
         for name, arr in (("heel_height_cm", h), ("beta_deg", beta)):
@@ -441,7 +488,7 @@ def iter_solve_many(
             if not all(f.tobytes() in shared_cache for f in feet):
                 _check_determinate(hessian(first), A[0], which, start)
             res = _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh,
-                                 shared_cache)
+                                 shared_cache, into)
             hess = None
         elif a.ndim == 1 and kinematics == "paper" and jac_inputs is None:
             # a Hessian per row, never stacked: assembled (case_hessians' arithmetic),
@@ -450,14 +497,14 @@ def iter_solve_many(
             res, bad_row = solve_family(
                 terms.units_sum[100:], terms.bone_flat[100:], terms.inv_stiffness_diag,
                 np.deg2rad(a), _ray_scale(cos_theta), _null_basis(A[0]),
-                DETERMINACY_THRESHOLD, q, A, b, G, hh)
+                DETERMINACY_THRESHOLD, q, A, b, G, hh, out=into)
             if res is None:
                 raise IndeterminateError(f"row {start + bad_row}: {INDETERMINATE_MESSAGE}")
             hess = None
         else:
             hess = hessian(slice(None))
             _check_determinate(hess, A[0], np.arange(m), start)
-            res = solve_batch(hess, q, A, b, G, hh)
+            res = solve_batch(hess, q, A, b, G, hh, out=into)
         bad = ~(res.residual <= tolerance)
         if np.any(bad):
             i = int(np.argmax(bad))
@@ -465,21 +512,31 @@ def iter_solve_many(
                 "active-set (batch)", f"row {start + i}: KKT residual {res.residual[i]:.1e} "
                 f"> {tolerance:.0e}"
             )
+        if into is not None and res.x is not into["x"]:  # solved elsewhere: copied in
+            for k in _KKT_OUT:
+                into[k][...] = getattr(res, k)
+            res = BatchKKT(bounds=res.bounds, ineq=res.ineq, **into)
+        if dest is None:
+            dest = {"M": np.empty(m), "R0": np.empty(m), "floor": np.empty(m),
+                    "heel_gap": np.empty(m)}
         R, T = res.x[:, :N_RAYS], res.x[:, N_RAYS:]
+        M, R0, floor, heel_gap = dest["M"], dest["R0"], dest["floor"], dest["heel_gap"]
+        np.negative(res.y[:, 0], out=floor)
         if mode_moment:
-            R0 = 1.0 - R.sum(axis=1)
-            M = np.asarray(cols["moment"][sl], float).copy()
-            heel_gap = res.z[:, 0].copy()
+            np.subtract(1.0, R.sum(axis=1), out=R0)
+            M[...] = cols["moment"][sl]
+            heel_gap[...] = res.z[:, 0]
         else:
-            R0 = r0.copy()
+            R0[...] = r0
             if not h.any():  # heel down: d_j = x_0j
                 arms = x0
             elif cos_theta is not None:  # moment_arms(params, theta), its cosines reused
                 arms = terms.head_x * cos_theta - terms.talus_y * np.sin(theta)
             else:
                 arms = moment_arms(params, theta)
-            M = np.einsum("nj,nj->n", np.broadcast_to(arms, R.shape), R) + xR * R0
-            heel_gap = np.full(m, np.nan)
+            np.einsum("nj,nj->n", np.broadcast_to(arms, R.shape), R, out=M)
+            M += xR * R0
+            heel_gap[...] = np.nan
         jac = None
         if jac_inputs is not None:
             from .sensitivity import batch_jacobian, batch_rows
@@ -499,7 +556,7 @@ def iter_solve_many(
             jac = batch_jacobian(jac_inputs, rows, first_row=start)
         yield BatchSolution(
             R=R, T=T, M=M, R0=R0, gap=res.w[:, :N_RAYS], slack=res.w[:, N_RAYS:],
-            floor=-res.y[:, 0], heel_gap=heel_gap, residual=res.residual,
+            floor=floor, heel_gap=heel_gap, residual=res.residual,
             iterations=res.iterations, fallback=res.fallback, jacobian=jac,
         )
 
@@ -552,24 +609,26 @@ def solve_many(params: FootParameters, **kwargs) -> BatchSolution:
         n = None
     if n is None:
         return BatchSolution.concatenate(list(iter_solve_many(params, **kwargs)))
-    # Each chunk is copied into the outputs as it comes (while it is in cache) and then
-    # dropped: no second full-size copy, as concatenating the chunks at the end would be.
-    names = [k for k in BatchSolution.__dataclass_fields__ if k != "jacobian"]
-    out: dict = {}
+    # The whole batch's arrays, preallocated: each chunk is solved into its rows (the
+    # kernels write there), no per-chunk arrays to copy or concatenate afterwards.
+    n_ineq = 1 if kwargs.get("moment") is not None else 0
+    width = 2 * N_RAYS
+    out = {"x": np.empty((n, width)), "y": np.empty((n, 1)), "z": np.empty((n, n_ineq)),
+           "w": np.empty((n, width)), "residual": np.empty(n),
+           "iterations": np.empty(n, np.int32), "fallback": np.empty(n, bool),
+           "M": np.empty(n), "R0": np.empty(n), "floor": np.empty(n), "heel_gap": np.empty(n)}
     jacobians = []
     pos = 0
-    for part in iter_solve_many(params, **kwargs):
-        m = len(part)
-        for k in names:
-            v = getattr(part, k)
-            if k not in out:
-                out[k] = np.empty((n, *v.shape[1:]), dtype=v.dtype)
-            out[k][pos : pos + m] = v
+    for part in _iter_chunks(params, out=out, **kwargs):
         if getattr(part, "jacobian", None) is not None:
             jacobians.append(part.jacobian)
-        pos += m
+        pos += len(part)
     if pos != n:  # pragma: no cover - iter_solve_many yields every row once
         raise RuntimeError(f"solve_many: {pos} rows solved for {n} cases")
-    if jacobians:
-        out["jacobian"] = type(jacobians[0]).concatenate(jacobians)
-    return BatchSolution(**out)
+    x, w = out["x"], out["w"]
+    return BatchSolution(
+        R=x[:, :N_RAYS], T=x[:, N_RAYS:], M=out["M"], R0=out["R0"], gap=w[:, :N_RAYS],
+        slack=w[:, N_RAYS:], floor=out["floor"], heel_gap=out["heel_gap"],
+        residual=out["residual"], iterations=out["iterations"], fallback=out["fallback"],
+        jacobian=type(jacobians[0]).concatenate(jacobians) if jacobians else None,
+    )

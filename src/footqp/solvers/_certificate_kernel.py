@@ -14,9 +14,81 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["certificate_rows", "reduced_pd_one", "reduced_pd_sparse", "reduced_positive_definite"]
+__all__ = [
+    "certificate_row",
+    "certificate_rows",
+    "reduced_hessian_sparse",
+    "reduced_pd_one",
+    "reduced_pd_sparse",
+    "reduced_positive_definite",
+]
 
 _TINY = 2.2250738585072014e-308
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _row_norm(G, j):  # pragma: no cover
+    """``|G_j|``, the infinity norm of row ``j``."""
+    gn = 0.0
+    for i in range(G.shape[1]):
+        gn = max(gn, abs(G[j, i]))
+    return gn
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def certificate_row(A, G, b, h, q, x, y, z, w, g, clipped, k, cap):  # pragma: no cover
+    """``KKTResiduals.max`` of row ``k`` (``g = P x + q``; ``A``, ``G`` the row's
+    ``(me, n)``, ``(mi, n)``), and at least ``clipped[k] / primal_scale`` (how far below 0
+    the point was before it was clipped); ``inf`` for NaN.  The one row of
+    :func:`certificate_rows`, inlined into the batch kernels' last pass so a settled
+    row is certified on its returned data as it is written."""
+    n = x.shape[1]
+    me = A.shape[0]
+    mi = G.shape[0]
+    sp = _TINY
+    primal = 0.0
+    for i in range(n):
+        sp = max(sp, abs(x[k, i]))
+        primal = max(primal, -x[k, i])
+    for j in range(me):
+        acc = 0.0
+        for i in range(n):
+            acc += A[j, i] * x[k, i]
+        sp = max(sp, abs(b[k, j]), abs(acc))
+        primal = max(primal, abs(acc - b[k, j]))
+    for j in range(mi):
+        acc = 0.0
+        for i in range(n):
+            acc += G[j, i] * x[k, i]
+        sp = max(sp, abs(h[k, j]), abs(acc))
+        primal = max(primal, acc - h[k, j])
+    sg = 0.0  # the gradient's own scale
+    sm = 0.0  # the multipliers' terms
+    dual = 0.0
+    for i in range(n):
+        ca = 0.0
+        for j in range(me):
+            ca += A[j, i] * y[k, j]
+        cg = 0.0
+        for j in range(mi):
+            cg += G[j, i] * z[k, j]
+        gi = g[k, i]
+        sg = max(sg, abs(gi), abs(q[k, i]))
+        sm = max(sm, abs(ca), abs(cg), abs(w[k, i]))
+        dual = max(dual, abs(gi + ca + cg - w[k, i]), -w[k, i])
+    sd = max(sg, min(sm, cap * sg), _TINY)
+    for j in range(mi):
+        dual = max(dual, -z[k, j] * _row_norm(G, j))
+    comp = 0.0
+    for i in range(n):
+        comp = max(comp, abs(min(w[k, i] / sd, x[k, i] / sp)))
+    for j in range(mi):
+        gx = 0.0  # G_j x, the sum of the primal loop again
+        for i in range(n):
+            gx += G[j, i] * x[k, i]
+        comp = max(comp, abs(min(z[k, j] * _row_norm(G, j) / sd, (h[k, j] - gx) / sp)))
+    r = max(primal / sp, dual / sd, comp, clipped[k] / sp)
+    return r if r == r else np.inf
 
 
 @numba.njit(cache=True)
@@ -24,60 +96,10 @@ def certificate_rows(A, G, b, h, q, x, y, z, w, g, clipped, out,
                      cap=1e3):  # pragma: no cover
     """``out[k]``: ``KKTResiduals.max`` of row ``k`` (``g = P x + q``),
     and at least ``clipped[k] / primal_scale`` (how far below 0 the point was before it
-    was clipped).  ``cap``: :data:`footqp.problem.MULTIPLIER_CAP`."""
-    N, n = x.shape
-    me = A.shape[0]
-    mi = G.shape[0]
-    gn = np.zeros(mi)
-    for j in range(mi):
-        for i in range(n):
-            gn[j] = max(gn[j], abs(G[j, i]))
-    ax = np.empty(me)
-    gx = np.empty(mi)
-    for k in range(N):
-        sp = _TINY
-        primal = 0.0
-        for i in range(n):
-            sp = max(sp, abs(x[k, i]))
-            primal = max(primal, -x[k, i])
-        for j in range(me):
-            acc = 0.0
-            for i in range(n):
-                acc += A[j, i] * x[k, i]
-            ax[j] = acc
-            sp = max(sp, abs(b[k, j]), abs(acc))
-            primal = max(primal, abs(acc - b[k, j]))
-        for j in range(mi):
-            acc = 0.0
-            for i in range(n):
-                acc += G[j, i] * x[k, i]
-            gx[j] = acc
-            sp = max(sp, abs(h[k, j]), abs(acc))
-            primal = max(primal, acc - h[k, j])
-        sg = 0.0  # the gradient's own scale
-        sm = 0.0  # the multipliers' terms
-        dual = 0.0
-        for i in range(n):
-            ca = 0.0
-            for j in range(me):
-                ca += A[j, i] * y[k, j]
-            cg = 0.0
-            for j in range(mi):
-                cg += G[j, i] * z[k, j]
-            gi = g[k, i]
-            sg = max(sg, abs(gi), abs(q[k, i]))
-            sm = max(sm, abs(ca), abs(cg), abs(w[k, i]))
-            dual = max(dual, abs(gi + ca + cg - w[k, i]), -w[k, i])
-        sd = max(sg, min(sm, cap * sg), _TINY)
-        for j in range(mi):
-            dual = max(dual, -z[k, j] * gn[j])
-        comp = 0.0
-        for i in range(n):
-            comp = max(comp, abs(min(w[k, i] / sd, x[k, i] / sp)))
-        for j in range(mi):
-            comp = max(comp, abs(min(z[k, j] * gn[j] / sd, (h[k, j] - gx[j]) / sp)))
-        r = max(primal / sp, dual / sd, comp, clipped[k] / sp)
-        out[k] = r if r == r else np.inf
+    was clipped).  ``cap``: :data:`footqp.problem.MULTIPLIER_CAP`.  Each row is
+    :func:`certificate_row`."""
+    for k in range(x.shape[0]):
+        out[k] = certificate_row(A, G, b, h, q, x, y, z, w, g, clipped, k, cap)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -137,14 +159,11 @@ def reduced_positive_definite(P, Z, shift, out):  # pragma: no cover
         out[k] = reduced_pd_one(P[k], Z, shift[k], T, R)
 
 
-@numba.njit(cache=True, nogil=True)
-def reduced_pd_sparse(P, Z, nz, count, shift, Pt, Tt, R):  # pragma: no cover
-    """:func:`reduced_pd_one` skipping the exact zeros of ``Z`` (``nz[c, :count[c]]``:
-    the rows of column ``c`` that are not 0, increasing).  The same sums in the same
-    order without their ``0 * value`` terms, so the same verdict for a finite ``P``
-    (the force row's basis is 25 non-zeros of 90).  Work arrays: ``Pt`` ``(n, n)``,
-    ``Tt`` ``(m, n)`` (``P'`` and ``(P Z)'``, so the inner loops run along rows) and
-    ``R`` ``(m, m)``."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def reduced_hessian_sparse(P, Z, nz, count, Pt, Tt, R):  # pragma: no cover
+    """The lower triangle of ``R = Z' P Z`` skipping the exact zeros of ``Z``
+    (``nz[c, :count[c]]``: the rows of column ``c`` that are not 0, increasing), and
+    ``Tt = (P Z)'``: the arithmetic of :func:`reduced_pd_sparse` before its Cholesky."""
     n = P.shape[0]
     m = Z.shape[1]
     for i in range(n):
@@ -165,4 +184,15 @@ def reduced_pd_sparse(P, Z, nz, count, shift, Pt, Tt, R):  # pragma: no cover
                 i = nz[r, e]
                 acc += Z[i, r] * Tt[c, i]
             R[r, c] = acc
-    return _shifted_cholesky(R, m, shift)
+
+
+@numba.njit(cache=True, nogil=True)
+def reduced_pd_sparse(P, Z, nz, count, shift, Pt, Tt, R):  # pragma: no cover
+    """:func:`reduced_pd_one` skipping the exact zeros of ``Z`` (``nz[c, :count[c]]``:
+    the rows of column ``c`` that are not 0, increasing).  The same sums in the same
+    order without their ``0 * value`` terms, so the same verdict for a finite ``P``
+    (the force row's basis is 25 non-zeros of 90).  Work arrays: ``Pt`` ``(n, n)``,
+    ``Tt`` ``(m, n)`` (``P'`` and ``(P Z)'``, so the inner loops run along rows) and
+    ``R`` ``(m, m)``."""
+    reduced_hessian_sparse(P, Z, nz, count, Pt, Tt, R)
+    return _shifted_cholesky(R, Z.shape[1], shift)

@@ -147,6 +147,7 @@ def solve_batch(
     bounds0: np.ndarray | None = None,
     ineq0: np.ndarray | None = None,
     max_iter: int = 30,
+    out: dict | None = None,
 ) -> BatchKKT:
     """Solve ``N`` QPs ``min 1/2 x'P x + q'x, A x = b, G x <= h, x >= 0`` exactly.
 
@@ -161,6 +162,11 @@ def solve_batch(
         created here when the matrices are 2-D and none is given.
     bounds0, ineq0
         Warm-start active sets ``(N, n)``, ``(N, mi)``.
+    out
+        Optional preallocated C-contiguous outputs ``x (N, n)``, ``y (N, me)``, ``z (N,
+        mi)``, ``w (N, n)``, ``residual (N,)``, ``iterations (N,) int32``, ``fallback (N,)
+        bool`` (e.g. row slices of a whole batch's arrays): written in place and
+        returned in the :class:`BatchKKT`, no copy.
     """
     q = np.asarray(q, float)
     N, n = q.shape
@@ -175,13 +181,11 @@ def solve_batch(
         shared = SharedKKT(P, A, G)
     bounds = np.zeros((N, n), bool) if bounds0 is None else np.array(bounds0, bool)
     ineq = np.zeros((N, mi), bool) if ineq0 is None else np.array(ineq0, bool)
-    x = np.zeros((N, n))
-    y = np.zeros((N, me))
-    z = np.zeros((N, mi))
-    iterations = np.zeros(N, np.int32)
+    x, y, z, w, residual, iterations, fallback = _outputs(out, N, n, me, mi)
     status = np.zeros(N, np.int8)
     need = np.zeros(N, np.int64)
-    g, w, clipped = np.empty((N, n)), np.empty((N, n)), np.empty(N)  # set per row
+    g, clipped = np.empty((N, n)), np.empty(N)  # set per row
+    cap = _cap()
     # C-contiguous, writable float arrays only: one compiled signature of the kernel
     # (numba compiles, and caches, one version per layout and read-only flag)
     P3, A3, G3, q, b, h = (np.require(M, float, ["C", "W"]) for M in (
@@ -195,7 +199,8 @@ def solve_batch(
         while rows.size:
             maps, slot = _map_table(shared, n + mi)
             active_set_rows(P3, A3, G3, q, b, h, rows, bounds, ineq, True, maps, slot,
-                            max_iter, x, y, z, iterations, status, need, g, w, clipped)
+                            max_iter, x, y, z, iterations, status, need, g, w, clipped,
+                            residual, cap)
             rows = rows[status[rows] == NEED_MAP]
             for code in np.unique(need[rows]):
                 bits = (int(code) >> np.arange(n + mi)) & 1 == 1
@@ -203,11 +208,10 @@ def solve_batch(
     else:
         empty_maps, empty_slot = np.zeros((0, 1, 1)), np.zeros(0, np.int64)
         active_set_rows(P3, A3, G3, q, b, h, rows, bounds, ineq, False, empty_maps,
-                        empty_slot, max_iter, x, y, z, iterations, status, need, g, w, clipped)
+                        empty_slot, max_iter, x, y, z, iterations, status, need, g, w, clipped,
+                        residual, cap)
     pending = np.flatnonzero(status == UNSETTLED)
     stuck = [np.flatnonzero(status == SINGULAR)]  # singular KKT on a set: single-QP method
-
-    fallback = np.zeros(N, bool)
     pending = np.concatenate([pending, *stuck]).astype(int)
     if pending.size:
         from ..problem import QuadraticProgram
@@ -228,7 +232,7 @@ def solve_batch(
         # counted in the certificate (a large one fails it); the kernel did the others
         _finish(P[pending] if P.ndim == 3 else P, A, G, q, x, y, z, bounds, pending, g, w,
                 clipped)
-    residual = kkt_residual_max(A, G, b, h, x, z, w, None, y=y, q=q, clipped=clipped, g=g)
+        _certify(A, G, b, h, q, x, y, z, w, g, clipped, pending, residual)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback)
 
 
@@ -263,7 +267,8 @@ def family_hessians(U, B, D, alpha, p) -> np.ndarray:
     return H
 
 
-def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: int = 30):
+def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: int = 30,
+                 out: dict | None = None):
     """Solve ``N`` QPs whose Hessians are one family, assembled, checked and solved in
     one compiled pass (no ``(N, n, n)`` stack): ``P_k = (alpha_k U + B) * (p_k p_k') + D``.
 
@@ -271,7 +276,8 @@ def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: in
     ``(N, n)``; ``A``, ``G`` shared; ``q, b, h`` as :func:`solve_batch`.  Before a
     row is solved its Hessian must pass the determinacy rule (``Z' P_k Z -
     threshold * max_i P_k,ii`` positive definite, ``Z`` a basis of the equalities'
-    null space: :func:`footqp.formulation.determinate`).
+    null space: :func:`footqp.formulation.determinate`).  ``out``: preallocated outputs,
+    as :func:`solve_batch`'s.
 
     Returns
     -------
@@ -290,17 +296,15 @@ def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: in
     alpha = np.ascontiguousarray(alpha, dtype=float)
     p = np.ascontiguousarray(p, dtype=float)
     Z = np.ascontiguousarray(Z, dtype=float)
-    x, g, w = np.zeros((N, n)), np.empty((N, n)), np.empty((N, n))
-    y, z = np.zeros((N, me)), np.zeros((N, mi))
-    clipped = np.empty(N)
+    x, y, z, w, residual, iterations, fallback = _outputs(out, N, n, me, mi)
+    g, clipped = np.empty((N, n)), np.empty(N)
     bounds, ineq = np.zeros((N, n), bool), np.zeros((N, mi), bool)
-    iterations = np.zeros(N, np.int32)
     status = np.zeros(N, np.int8)
     bad = family_rows(U, B, D, alpha, p, Z, float(threshold), A, G, q, b, h, int(max_iter),
-                      x, y, z, w, g, clipped, bounds, ineq, iterations, status)
+                      x, y, z, w, g, clipped, bounds, ineq, iterations, status, residual,
+                      _cap())
     if bad >= 0:
         return None, int(bad)
-    fallback = np.zeros(N, bool)
     pending = np.flatnonzero((status == UNSETTLED) | (status == SINGULAR))
     if pending.size:  # the single-QP method, then the point prepared as solve_batch does
         from ..problem import QuadraticProgram
@@ -314,8 +318,51 @@ def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: in
             iterations[k] += it
             fallback[k] = True
         _finish(Pk, A, G, q, x, y, z, bounds, pending, g, w, clipped)
-    residual = kkt_residual_max(A, G, b, h, x, z, w, None, y=y, q=q, clipped=clipped, g=g)
+        _certify(A, G, b, h, q, x, y, z, w, g, clipped, pending, residual)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback), -1
+
+
+def _outputs(out, N, n, me, mi):
+    """``x, y, z, w, residual, iterations, fallback``: the caller's ``out`` arrays (checked,
+    and reset where the kernels accumulate or read them), else new ones."""
+    if out is None:
+        return (np.zeros((N, n)), np.zeros((N, me)), np.zeros((N, mi)), np.empty((N, n)),
+                np.empty(N), np.zeros(N, np.int32), np.zeros(N, bool))
+    spec = (("x", (N, n), np.float64), ("y", (N, me), np.float64), ("z", (N, mi), np.float64),
+            ("w", (N, n), np.float64), ("residual", (N,), np.float64),
+            ("iterations", (N,), np.int32), ("fallback", (N,), np.bool_))
+    arrays = []
+    for name, shape, dtype in spec:
+        a = out[name]
+        if a.shape != shape or a.dtype != dtype or not a.flags.c_contiguous or \
+                not a.flags.writeable:
+            raise ValueError(f"out[{name!r}] must be a writable C-contiguous {shape} "
+                             f"{np.dtype(dtype).name} array, got {a.shape} {a.dtype}")
+        arrays.append(a)
+    x, y, z, w, residual, iterations, fallback = arrays
+    x[...] = 0.0
+    y[...] = 0.0
+    z[...] = 0.0
+    iterations[...] = 0
+    fallback[...] = False
+    return x, y, z, w, residual, iterations, fallback
+
+
+def _cap() -> float:
+    from ..problem import MULTIPLIER_CAP
+
+    return float(MULTIPLIER_CAP)
+
+
+def _certify(A, G, b, h, q, x, y, z, w, g, clipped, rows, residual) -> None:
+    """``residual[rows]``: the certificate (:func:`kkt_residual_max`) of those rows, on
+    their returned data (the rows the kernel did not settle and certify itself)."""
+    if not len(rows):
+        return
+    A = A[rows] if A.ndim == 3 else A
+    G = G[rows] if G.ndim == 3 else G
+    residual[rows] = kkt_residual_max(A, G, b[rows], h[rows], x[rows], z[rows], w[rows], None,
+                                      y=y[rows], q=q[rows], clipped=clipped[rows], g=g[rows])
 
 
 def _matvec(M, v):
