@@ -285,7 +285,7 @@ def exact_point(qp, active, tolerance: float, failures: list | None = None,
                                              MAX_ITER, bounds, ineq, sol, gl)
     if status == ck.DONE:
         point = _certified(qp, sol[:n], float(sol[n]), float(sol[n + 1]), has_ineq, b0, h0,
-                           bounds, a, gr, amax, gmax, tolerance)
+                           bounds, a, gr, amax, gmax, tolerance, True)
         if type(point) is tuple:
             return point
     # the general method decides (from the set the iteration reached)
@@ -299,7 +299,7 @@ def exact_point(qp, active, tolerance: float, failures: list | None = None,
         return None
     point = _certified(qp, np.asarray(x, float), float(y[0]),
                        float(z[0]) if has_ineq else 0.0, has_ineq, b0, h0, bounds, a, gr,
-                       amax, gmax, tolerance)
+                       amax, gmax, tolerance, False)
     if type(point) is tuple:
         return point
     if failures is not None:
@@ -307,8 +307,13 @@ def exact_point(qp, active, tolerance: float, failures: list | None = None,
     return None
 
 
-def _certified(qp, x_raw, y0, z0, has_ineq, b0, h0, bounds, a, gr, amax, gmax, tolerance):
-    """The point the certificate passes (a tuple), or the reason it fails (a str)."""
+def _certified(qp, x_raw, y0, z0, has_ineq, b0, h0, bounds, a, gr, amax, gmax, tolerance,
+               exact_bounds):
+    """The point the certificate passes (a tuple), or the reason it fails (a str).
+
+    ``exact_bounds``: the kernel's point, whose active bounds it set to exactly 0 (the
+    general method's may hold a rounding error there, e.g. from a least-squares solve
+    of a singular system or Lemke's pivots: its certificate alone decides)."""
     n = x_raw.shape[0]
     xw = np.empty(2 * n)
     x, w = xw[:n], xw[n:]
@@ -319,7 +324,7 @@ def _certified(qp, x_raw, y0, z0, has_ineq, b0, h0, bounds, a, gr, amax, gmax, t
     if not max(primal, dual, comp, clip) <= tolerance:
         return (f"relative KKT residuals primal {primal:.1e}, dual {dual:.1e}, "
                 f"complementarity {comp:.1e}, negative part {clip:.1e}")
-    if x[bounds].any():  # the set named (lifted heads, slack bands) must be the point's
+    if exact_bounds and x[bounds].any():  # the set named must be the point's
         return "a force on a bound called active is not 0"
     z = np.array([max(z0, 0.0)]) if has_ineq else _NO_Z
     return x, np.array([y0]), z, w, bounds, KKTResiduals(primal, dual, comp, sp, sd)
