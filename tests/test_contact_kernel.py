@@ -332,3 +332,23 @@ def test_exact_point_needs_the_contact_shape(feet):
     x, y, z, w, _, res = contact.exact_point(qp, contact._free(qp), 1e-10)
     ref = kkt_residuals(qp, x, y, z, w)
     assert ref.max <= 1e-10 and abs(ref.max - res.max) <= 1e-15
+
+
+@pytest.mark.parametrize("bad", ["nan", "short"])
+def test_malformed_backend_answer_is_a_failure_not_a_polish(feet, monkeypatch, bad):
+    """The polish's compiled warm start reads n entries: a non-finite or short answer is
+    the backend's failure (the chain goes on), never read."""
+    import footqp.solvers
+    from footqp.solvers import SolverResult
+
+    def broken(qp, solver="clarabel", **kw):
+        x = np.full(qp.n, np.nan) if bad == "nan" else np.zeros(qp.n - 1)
+        return SolverResult(x, None, None, None, True, "solved", solver)
+
+    monkeypatch.setattr(footqp.solvers, "solve_qp", broken)
+    foot = feet[0]
+    with pytest.raises(SolverError, match="clarabel: solved"):
+        footqp.solve(foot)
+    sol = footqp.solve(foot, fallback=True)  # then the active-set route
+    assert sol.solver == "active-set+polish"
+    assert _rel(sol.x, _general(foot.contact_problem)[0]) <= 1e-12

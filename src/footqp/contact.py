@@ -23,7 +23,7 @@ from .problem import (
 from .solution import ContactSolution
 from .solvers import _contact_kernel as ck
 from .solvers import tolerance_of
-from .solvers.polish import DETECT_THRESHOLD, detect_active_set, recover_multipliers
+from .solvers.polish import DETECT_THRESHOLD, recover_multipliers
 
 __all__ = ["DEFAULT_SOLVER", "certify", "exact_point", "solve"]
 
@@ -173,7 +173,14 @@ def solve(
             failures.append(f"{name}: raised {type(exc).__name__}: {exc}")
             continue
         wall = time.perf_counter() - t0
-        if not result.success or result.x is None or not np.all(np.isfinite(result.x)):
+        # (polished: the warm start's compiled rule checks x finite)
+        active = None
+        if result.success and result.x is not None:
+            if polish:
+                active = _detected(qp, result)
+            elif np.all(np.isfinite(result.x)):
+                active = True
+        if active is None:
             raw_st = f" ({result.raw_status})" if result.raw_status != result.status else ""
             failures.append(f"{name}: {result.status}{raw_st}")
             continue
@@ -183,10 +190,18 @@ def solve(
         if polish:
             # the exact KKT point of the set the backend's answer points to (the same
             # compiled iteration, warm-started there), certified on the returned data
-            point = exact_point(qp, _detected(qp, result), tolerance, failures, name)
+            point = exact_point(qp, active, tolerance, failures, name)
             if point is None:
                 continue
             x, y, z, w, bounds, res = point
+            meta = dict(status="solved", raw_status=result.raw_status,
+                        solver=name + "+polish", setup_time=setup, solve_time=solve_time,
+                        polish_time=0.0,
+                        polish_change=ck.max_abs_diff(x, np.asarray(result.x, float)),
+                        polished=True)
+            meta["polish_time"] = time.perf_counter() - t1
+            # x and w: the halves of exact_point's own buffer, held as they are
+            return ContactSolution._from_buffer(assembled, x.base, y, z, bounds, res, meta)
         else:
             x = result.x
             if result.y is None or result.w is None or (qp.m_in and result.z is None):
@@ -204,14 +219,11 @@ def solve(
             x, y, z, w = point
             # the bounds the point sits on, in the certificate's units
             bounds = w / res.dual_scale > (x - qp.lb) / res.primal_scale
-        change = float(np.abs(x - result.x).max()) if polish else 0.0
-        polish_time = time.perf_counter() - t1
         return ContactSolution.from_kkt(
             assembled, x, y, z, w, bounds, res,
-            status="solved", raw_status=result.raw_status,
-            solver=name + ("+polish" if polish else ""),
-            setup_time=setup, solve_time=solve_time, polish_time=polish_time,
-            polish_change=change, polished=polish,
+            status="solved", raw_status=result.raw_status, solver=name,
+            setup_time=setup, solve_time=solve_time,
+            polish_time=time.perf_counter() - t1, polish_change=0.0, polished=False,
         )
     raise SolverError(chain[0] if len(chain) == 1 else " -> ".join(chain),
                       "; ".join(failures))
@@ -221,22 +233,26 @@ def solve(
 MAX_ITER = 30
 
 
-def _detected(qp, result) -> tuple[np.ndarray, np.ndarray]:
+def _detected(qp, result) -> tuple[np.ndarray, np.ndarray] | None:
     """The active set a backend's answer points to: the rule of
     :func:`footqp.solvers.polish.detect_active_set`, compiled for the contact QP
-    (:func:`footqp.solvers._contact_kernel.detect_contact`)."""
+    (:func:`footqp.solvers._contact_kernel.detect_contact`); ``None`` if ``x`` is not
+    finite (or the answer's arrays do not have the problem's sizes)."""
     n = qp.q.shape[0]
     has_ineq = qp.G.shape[0] == 1
     bounds = np.empty(n, bool)
     ineq = np.zeros(qp.G.shape[0], bool)
     h0 = float(qp.h[0]) if has_ineq else 0.0
+    x = np.asarray(result.x, float)
     w = _NO_Z if result.w is None else np.asarray(result.w, float)
     z = _NO_Z if result.z is None or not has_ineq else np.asarray(result.z, float)
-    if not ck.detect_contact(np.asarray(result.x, float), w, z, qp.P, qp.q,
+    if x.shape != (n,) or w.shape not in ((0,), (n,)) or z.shape not in ((0,), (1,)):
+        return None  # a malformed answer (the compiled rule reads n entries)
+    if not ck.detect_contact(x, w, z, qp.P, qp.q,
                              qp.G[0] if has_ineq else qp.A[0], has_ineq, h0,
                              max(abs(float(qp.b[0])), abs(h0)), DETECT_THRESHOLD, bounds,
                              ineq):
-        return detect_active_set(qp, result)  # (not reached: x is checked finite)
+        return None  # x is not finite
     return bounds, ineq
 
 

@@ -39,7 +39,7 @@ from ._batch_kernel import DONE, SINGULAR, UNSETTLED, _lu_solve
 from ._certificate_kernel import reduced_pd_sparse
 
 __all__ = ["DONE", "SINGULAR", "UNSETTLED", "certificate", "detect_contact", "determined",
-           "sign_update", "solve_contact"]
+           "max_abs_diff", "sign_update", "solve_contact"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -301,3 +301,12 @@ def detect_contact(x, w, z, P, q, gr, has_ineq, h0, data_scale, threshold, nb, n
         else:
             ni[0] = slack < threshold * sp
     return True
+
+
+@numba.njit(cache=True, nogil=True)
+def max_abs_diff(a, b):  # pragma: no cover
+    """``max |a - b|`` (the polish's change of the backend's answer)."""
+    d = 0.0
+    for i in range(a.shape[0]):
+        d = max(d, abs(a[i] - b[i]))
+    return d
