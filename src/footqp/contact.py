@@ -1,4 +1,12 @@
-"""Solve the contact problem of one foot: backend, exact polish, KKT certificate."""
+"""Solve the contact problem of one foot: backend, exact polish, KKT certificate.
+
+The exact part is one compiled route for the contact QP (:func:`exact_point`,
+:mod:`footqp.solvers._contact_kernel`): ``solver="active-set"`` runs its active-set
+iteration from the empty set, and the polish after any other backend runs it from the
+set that backend's answer points to.  Its point is certified on exactly the data
+returned; a point that does not settle, meets a singular system or fails is handed to
+the general method (:mod:`footqp.solvers.active_set`), whose answer is certified alike.
+"""
 
 from __future__ import annotations
 
@@ -97,7 +105,9 @@ def solve(
         Equilibrate the QP for the backend (:mod:`footqp.solvers.scaling`).
     polish
         Solve the KKT system exactly on the backend's active set and verify
-        the signs (continuing the active-set iteration if one fails).
+        the signs (continuing the active-set iteration if one fails).  With
+        ``solver="active-set"`` the exact iteration is the solver itself (the compiled
+        route of :func:`exact_point`, no backend call).
     tolerance
         Largest accepted relative KKT residual (:class:`~footqp.problem.KKTResiduals`):
         finite, ``> 0`` and ``<= 1e-3``; default ``1e-10`` polished, else ``10 *

@@ -228,7 +228,9 @@ class ContactSolution:
         return y, z, np.concatenate([self.gap, self.slack])
 
     def kkt_residuals(self):
-        """The certificate recomputed from the data held here (equals :attr:`residuals`)."""
+        """The certificate recomputed from the data held here by
+        :func:`footqp.problem.kkt_residuals` (equals :attr:`residuals`, to the rounding of
+        the gradient's sums where the compiled copy of the definition computed it)."""
         from .problem import kkt_residuals
 
         y, z, w = self.multipliers()

@@ -6,6 +6,12 @@ multipliers, when ``x_i - lb_i`` is below a detection threshold), likewise for
 inequality rows.  Polishing solves the KKT system on that set exactly and
 verifies every sign; if a sign fails, the active-set iteration
 (:mod:`.active_set`) continues from there, so the result is exact either way.
+
+:func:`footqp.solve` polishes the contact QP by the compiled route of
+:func:`footqp.contact.exact_point`, warm-started by this module's rule
+(:func:`detect_active_set`, compiled as
+:func:`footqp.solvers._contact_kernel.detect_contact`); :func:`polish` is the general
+form (any QP), e.g. for :mod:`footqp.embed`.
 """
 
 from __future__ import annotations
