@@ -261,3 +261,17 @@ def test_clarabel_refinement_option_and_polished_answers(foot_params):
         for r in (plain, refined):
             xp = polish(qp, r)[0]
             np.testing.assert_allclose(xp, exact.x, rtol=0, atol=1e-12)
+
+
+def test_convexity_checked_with_check_false_and_through_the_compiled_path():
+    """``check=False`` skips only the answer's check: every new problem's ``P`` is still
+    checked (compiled for small ones), whoever built it."""
+    A, b, G, h, lb = [[1.0, 1.0]], [1.0], np.zeros((0, 2)), [], [0.0, 0.0]
+    nonconvex = QuadraticProgram([[1.0, 0.0], [0.0, -1.0]], [0.0, 0.0], A, b, G, h, lb)
+    with pytest.raises(ProblemDataError, match="not positive semidefinite"):
+        solve_qp(nonconvex, "clarabel", scale=True, check=False)
+    assert "convex" not in nonconvex.memo
+    convex = QuadraticProgram([[2.0, 0.0], [0.0, 1.0]], [0.0, 0.0], A, b, G, h, lb)
+    r = solve_qp(convex, "clarabel", scale=True, check=False)
+    assert r.success and convex.memo["convex"] is True
+    np.testing.assert_allclose(r.x, [1 / 3, 2 / 3], atol=1e-6)
