@@ -286,8 +286,9 @@ def exact_point(qp, active, tolerance: float, failures: list | None = None,
     :class:`footqp.PreparedFoot` does.  Either answer is certified on exactly the
     returned data (the terms of :class:`~footqp.problem.KKTResiduals`,
     :func:`footqp.solvers._contact_kernel.certificate`): ``x`` clipped at 0 only within
-    the tolerance, ``w`` the gradient on the active bounds, and every bound called
-    active holding a zero force.  ``x`` and ``w`` are the two halves of one fresh
+    the tolerance, ``w`` the gradient on the active bounds (and, for the kernel's
+    point, every bound it calls active holding exactly 0, so the lifted heads and slack
+    bands named are the point's).  ``x`` and ``w`` are the two halves of one fresh
     ``(2n,)`` buffer (``x.base is w.base``).
     """
     A, G = qp.A, qp.G
