@@ -11,7 +11,8 @@ each case has its own foot (one alpha for all joints, ``"paper"`` kinematics) th
 Hessians are never stacked: :func:`footqp.solvers.batch.solve_family` builds each
 row's (the arithmetic of :func:`footqp.assembly.case_hessians`), applies the
 determinacy rule of :func:`footqp.formulation.determinate` and solves it in one
-compiled pass.
+compiled pass.  :func:`solve_many` preallocates the whole batch's arrays and each
+chunk is solved into its rows (no per-chunk copies).
 
 Every answer carries its KKT residual; an answer above ``tolerance`` is an
 error, never a number.

@@ -16,13 +16,17 @@ system, chosen by the caller:
 
 :func:`family_rows` is the same iteration for a family of Hessians (one per row,
 built in the kernel from the row's parameters, never stacked), each checked by the
-determinacy rule before it is solved.
+determinacy rule before it is solved; its first pass (the cold start's
+equality-constrained QP) is solved on the null space of the equality row with the
+Cholesky factor of the determinacy check's ``Z'PZ``, :data:`LANES` rows side by side.
 
-The kernels propose ``x, y, z`` and the active set, and prepare a settled row's
-point for the certificate (``x``, ``z`` clipped at 0, ``g = P x + q``, ``w``);
-the caller certifies every row on the returned data with
-:func:`footqp.solvers.batch.kkt_residual_max` and hands rows that did not settle
-to the single-QP method.
+The kernels propose ``x, y, z`` and the active set, prepare a settled row's point
+for the certificate (``x``, ``z`` clipped at 0, ``g = P x + q``, ``w``) and
+certify it there, on those returned arrays, with
+:func:`._certificate_kernel.certificate_row` (the row loop of
+:func:`._certificate_kernel.certificate_rows`, i.e. of
+:func:`footqp.solvers.batch.kkt_residual_max`); the caller hands rows that did not
+settle to the single-QP method and certifies those itself.
 
 Compiled on first use and cached on disk (``cache=True``, in ``__pycache__``);
 ``python benchmarks/bench_batch.py`` reports the first-call compile time.
@@ -98,10 +102,11 @@ def _sign_tolerance(q, b, h, k):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _finish_row(k, P, A, G, q, x, y, z, bounds, g, w, clipped, grad):
+def _finish_row(k, Pt, A, G, q, x, y, z, bounds, g, w, clipped, grad):
     """Row ``k``'s returned point as the certificate checks it: ``x`` and ``z`` clipped
     at 0 (``clipped[k]`` how far below 0 ``x`` was), ``g = P x + q`` and the bound
-    multipliers ``w = max(g + A'y + G'z, 0)`` on the active bounds (0 elsewhere)."""
+    multipliers ``w = max(g + A'y + G'z, 0)`` on the active bounds (0 elsewhere).
+    ``Pt`` is ``P'`` (``Pt[i, j] = P[j, i]``: the sums of ``P x`` run along its rows)."""
     n = x.shape[1]
     me = y.shape[1]
     mi = z.shape[1]
@@ -117,7 +122,7 @@ def _finish_row(k, P, A, G, q, x, y, z, bounds, g, w, clipped, grad):
     for i in range(n):
         xi = x[k, i]
         for j in range(n):
-            grad[j] += P[j, i] * xi
+            grad[j] += Pt[i, j] * xi
     for j in range(n):
         g[k, j] = grad[j] + q[k, j]
         ya = 0.0
@@ -157,6 +162,10 @@ def active_set_rows(P, A, G, q, b, h, rows, bounds, ineq, use_maps, maps, slot, 
     rhs = np.empty(s)
     sol = np.empty(s)
     grad = np.empty(n)
+    Pt = np.empty((n, n))  # P' of the row (of the batch when P is shared)
+    for i in range(n):
+        for j in range(n):
+            Pt[j, i] = P[0, i, j]
     for k in rows:
         pk = k if P.shape[0] > 1 else 0
         ak = k if A.shape[0] > 1 else 0
@@ -283,7 +292,11 @@ def active_set_rows(P, A, G, q, b, h, rows, bounds, ineq, use_maps, maps, slot, 
                 status[k] = DONE
                 break
         if status[k] == DONE:
-            _finish_row(k, P[pk], A[ak], G[gk], q, x, y, z, bounds, g, w, clipped, grad)
+            if P.shape[0] > 1:
+                for i in range(n):
+                    for j in range(n):
+                        Pt[j, i] = P[pk, i, j]
+            _finish_row(k, Pt, A[ak], G[gk], q, x, y, z, bounds, g, w, clipped, grad)
             if residual is not None:
                 residual[k] = certificate_row(A[ak], G[gk], b, h, q, x, y, z, w, g, clipped,
                                               k, cap)
@@ -473,6 +486,7 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
     mz = Z.shape[1]
     W = LANES
     P = np.empty((n, n))
+    Pt = np.empty((n, n))
     nz = np.zeros((mz, n), np.int64)  # the non-zero rows of each column of Z
     count = np.zeros(mz, np.int64)
     for c in range(mz):
@@ -528,6 +542,7 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
             for i in range(n):
                 for j in range(n):
                     P[i, j] = P4[i, j, ln]
+                    Pt[j, i] = P[i, j]
                     Kf[i, j] = P[i, j]
             first = fuse and cold[ln]  # a cold start: no bound active, no inequality
             for i in range(n):
@@ -616,6 +631,6 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
                     status[k] = DONE
                     break
             # the returned point, as solve_batch hands it to the certificate, certified
-            _finish_row(k, P, A, G, q, x, y, z, bounds, g, w, clipped, grad)
+            _finish_row(k, Pt, A, G, q, x, y, z, bounds, g, w, clipped, grad)
             residual[k] = certificate_row(A, G, b, h, q, x, y, z, w, g, clipped, k, cap)
     return -1

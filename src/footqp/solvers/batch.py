@@ -10,9 +10,10 @@ set, and its inverse is cached per set: a solve is then one small matrix
 product.  :class:`SharedKKT` is that cache; it belongs to the caller (no global
 state).
 
-Every answer is certified by its own KKT residuals; the rare case that the
-iteration does not settle is handed to the single-QP method (with its Lemke
-fallback).
+Every answer is certified by its own KKT residuals (:func:`kkt_residual_max`'s
+definition; the compiled kernels compute it for each row they settle, on the
+returned data); the rare case that the iteration does not settle is handed to the
+single-QP method (with its Lemke fallback) and certified after it.
 """
 
 from __future__ import annotations
@@ -324,7 +325,7 @@ def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: in
 
 def _outputs(out, N, n, me, mi):
     """``x, y, z, w, residual, iterations, fallback``: the caller's ``out`` arrays (checked,
-    and reset where the kernels accumulate or read them), else new ones."""
+    and reset where the kernels accumulate), else new ones."""
     if out is None:
         return (np.zeros((N, n)), np.zeros((N, me)), np.zeros((N, mi)), np.empty((N, n)),
                 np.empty(N), np.zeros(N, np.int32), np.zeros(N, bool))
@@ -340,10 +341,7 @@ def _outputs(out, N, n, me, mi):
                              f"{np.dtype(dtype).name} array, got {a.shape} {a.dtype}")
         arrays.append(a)
     x, y, z, w, residual, iterations, fallback = arrays
-    x[...] = 0.0
-    y[...] = 0.0
-    z[...] = 0.0
-    iterations[...] = 0
+    iterations[...] = 0  # x, y, z, w, residual: written for every row before they are read
     fallback[...] = False
     return x, y, z, w, residual, iterations, fallback
 
