@@ -247,7 +247,7 @@ class TableWriter:
             self._arrow_csv = True  # a block is formatted in memory, then written at once
 
     def _format_pool(self):
-        """Two threads that format float columns (``pyarrow.compute.cast`` frees the GIL)."""
+        """Two threads that format CSV rows (``pyarrow.compute.cast`` frees the GIL)."""
         if self._pool is None:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -276,8 +276,8 @@ class TableWriter:
         written whole.  Parquet gathers blocks into row groups of
         :data:`ROW_GROUP_ROWS` rows; :meth:`commit` / :meth:`abort` write the last
         one, so :attr:`rows` counts exactly the rows in the finished file.  A CSV
-        block is formatted in memory and written in one call, cut back if that
-        call fails.
+        block is formatted in memory, then written; the file is cut back to the
+        block before if that fails.
         """
         if self._done:
             raise SweepError("the table writer is closed")
@@ -306,33 +306,40 @@ class TableWriter:
         """The CSV text of a block, as pyarrow's CSV writer gives it.
 
         The writer formats a float column with ``cast(float64 -> string)`` (the shortest
-        digits that read back exactly); casting here, two columns at a time in threads,
-        and writing the string columns gives the same bytes in ~half the time.
+        digits that read back exactly).  Each half of the block is cast and written to
+        memory in its own thread (both free the GIL), and the halves joined: the same
+        bytes in about half the time.
         """
+        n = batch.num_rows
+        if n < 2:
+            return [self._csv_rows(batch)]
+        h = n // 2
+        return list(self._format_pool().map(self._csv_rows, (batch.slice(0, h),
+                                                             batch.slice(h))))
+
+    def _csv_rows(self, batch):
+        """CSV text of some rows: floats cast to strings, then pyarrow's CSV writer."""
         pa, pc = self._pa, self._pc
-        cols = batch.columns
-        floats = [i for i, c in enumerate(cols) if c.type != pa.string()]
-        cast = self._format_pool().map(lambda i: pc.cast(cols[i], pa.string()), floats)
-        cols = list(cols)
-        for i, c in zip(floats, cast, strict=True):
-            cols[i] = c
+        cols = [c if c.type == pa.string() else pc.cast(c, pa.string()) for c in batch.columns]
         text = pa.RecordBatch.from_arrays(cols, schema=self._text_schema)
         sink = pa.BufferOutputStream()
         self._pcsv.write_csv(text, sink, write_options=self._csv_options)
         return sink.getvalue()
 
-    def _write_all(self, data) -> None:
-        """Write a block's bytes in one call; on a failure the file is cut back to the
-        block before (never half a block in ``<out>.partial``)."""
-        if self._fh is None or not len(data):
-            self._sink.write(data)
+    def _write_all(self, parts) -> None:
+        """Write a block's text (its parts in order); on a failure the file is cut back
+        to the block before (never half a block in ``<out>.partial``)."""
+        if self._fh is None:
+            for data in parts:
+                self._sink.write(data)
             return
         try:
             pos = self._fh.tell()
         except OSError:  # a FIFO: nothing to cut back
             pos = None
         try:
-            self._fh.write(data)
+            for data in parts:
+                self._fh.write(data)
         except BaseException:
             if pos is not None:
                 with contextlib.suppress(OSError, ValueError):
