@@ -394,12 +394,16 @@ def main(argv=None) -> int:
         "Notes:",
         "",
         "- every answer carries its KKT residual and `solve_many` raises above 1e-10: the "
-        "throughputs are of certified exact solves.",
+        "throughputs are of certified exact solves (the compiled kernels compute each "
+        "settled row's certificate on the data they return, `certificate_row`, the row loop "
+        "of `kkt_residual_max`).",
         "- (a) alpha 10 deg per W L, flexible metatarsals (printed), paper kinematics, heel "
         "down: `beta ~ U(-5, 5)` deg, heel share `~ U(0, 0.9)`; the KKT inverses are cached "
         "per active set.",
         "- (b) `alpha ~ 10^U(-1, 2)` deg per W L, heel height `~ U(0, 12)` cm, beta "
-        "`~ U(-5, 5)` deg: a Hessian per case, batched active-set solves.",
+        "`~ U(-5, 5)` deg: a Hessian per case, built, checked by the determinacy rule and "
+        "solved in the compiled family kernel (the first pass on the rule's null-space "
+        "Cholesky, 8 rows side by side; later passes an elimination of the free rows).",
         "- (c) the population set of `footqp.testsets` (degenerate lift-off/slack cases "
         "included); `M` is compared with `footqp.solve`'s.",
         "- (d) peak RSS (`VmHWM` of `/proc/self/status`; `ru_maxrss` is not used because "
