@@ -274,6 +274,8 @@ def main(argv=None) -> int:
         solved.append((f, q_, solve_qp(q_, "clarabel", check=False)))
     points = [(f, exact_point(q_, _detected(q_, r_), 1e-10)) for f, q_, r_ in solved]
     cyc_solved, cyc_points = itertools.cycle(solved), itertools.cycle(points)
+    # QP build and determinacy check alone (contact_qp keeps nothing on the foot)
+    cyc_feet = itertools.cycle([f for f, _, _ in solved])
     meta = dict(status="solved", raw_status="solved", solver="clarabel+polish",
                 setup_time=0.0, solve_time=0.0, polish_time=0.0, polish_change=0.0,
                 polished=True)
@@ -296,12 +298,14 @@ def main(argv=None) -> int:
         "determinacy": lambda: check_determinate(footqp.assemble(params, nxt())),
         "scale": lambda: scale_qp(piece_qp()),
         "clarabel": lambda: clarabel_solve(scale_qp(piece_qp())[0]),
+        "qp_only": lambda: contact_qp(next(cyc_feet), check=False),
+        "det_only": lambda: check_determinate(next(cyc_feet)),
         "polish": piece_polish,
         "solution": piece_solution,
     }
     inner = {k: 40 for k in fns}
     inner.update(assemble=200, prepared_solve=200, solve_arrays=500, polish=200,
-                 solution=200)
+                 solution=200, qp_only=200, det_only=200)
     r = ratios_to_t0(fns, lambda: np.linalg.solve(N24, s24), rounds=args.rounds, inner=inner)
     t0v = r["t0"][0]
     # the pieces include their own assembly (and QP build): take those off
@@ -334,9 +338,10 @@ def main(argv=None) -> int:
     rows.append(("(t1) ... of the default path, not Clarabel's, in t0: QP build + "
                  "determinacy check / polish (compiled warm start, active-set iteration "
                  "and certificate on the returned data) / ContactSolution",
-                 f"{qpb - asm + r['determinacy'][1] - asm:.1f} / {r['polish'][1]:.1f} / "
-                 f"{r['solution'][1]:.1f} ({(r['polish'][0]) * 1e6:.1f} / "
-                 f"{r['solution'][0] * 1e6:.1f} us)", "-", "-"))
+                 f"{r['qp_only'][1] + r['det_only'][1]:.1f} / {r['polish'][1]:.1f} / "
+                 f"{r['solution'][1]:.1f} ({(r['qp_only'][0] + r['det_only'][0]) * 1e6:.1f}"
+                 f" / {r['polish'][0] * 1e6:.1f} / {r['solution'][0] * 1e6:.1f} us)", "-",
+                 "-"))
     figs.update({f"t1_{k}": v[1] for k, v in r.items()})
 
     # ------------------------------------------------ (t2) numba first-call time
