@@ -124,7 +124,12 @@ def test_csv_floats_read_back_bit_for_bit_and_match_pyarrow(tmp_path):
     """Every double (subnormals, extremes, -0, integers, exponent edges) reads back
     bit-identical, and the threaded formatting gives pyarrow's CSV bytes."""
     n = 3000
+    zeros = np.zeros(n)
+    zeros[[5, 400, 401, 2999]] = -0.0  # -0 inside a run of +0: its own text
+    zeros[1500:1510] = np.nan
     cols = {"beta_deg": _awkward_doubles(n), "R1": _awkward_doubles(n, 1),
+            # long runs (a grid's slow axes, zeros): one value cast per run, then repeated
+            "R2": np.repeat(_awkward_doubles(n // 50, 2), 50), "R3": zeros,
             "status": np.array(["solved", "solved-fallback"] * (n // 2), dtype=object)}
     names = list(cols)
     w = writers.TableWriter(tmp_path / "x.csv", "csv", names, csv_engine="pyarrow")
@@ -135,12 +140,13 @@ def test_csv_floats_read_back_bit_for_bit_and_match_pyarrow(tmp_path):
     with open(tmp_path / "x.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     assert rows[0] == names and len(rows) == n + 1
-    for j, k in enumerate(names[:2]):
+    for j, k in enumerate(names[:4]):
         back = np.array([float(r[j]) if r[j] else math.nan for r in rows[1:]])
         nan = np.isnan(cols[k])
         assert np.array_equal(np.isnan(back), nan)
         assert np.array_equal(back[~nan].view(np.int64), cols[k][~nan].view(np.int64)), k
-    assert [r[2] for r in rows[1:]] == cols["status"].tolist()
+    assert [r[4] for r in rows[1:]] == cols["status"].tolist()
+    assert [r[3] for r in rows[1:]].count("-0") == 4
     buf = io.BytesIO()
     buf.write((",".join(names) + "\n").encode())
     schema = writers.parquet_schema(names)

@@ -109,6 +109,12 @@ def float_array(pa, values):
                                  null_count=n_null)
 
 
+def _int_array(pa, values):
+    """An int64 Arrow array on a NumPy buffer (no pyarrow.array: it imports pandas)."""
+    v = np.ascontiguousarray(values, dtype=np.int64)
+    return pa.Array.from_buffers(pa.int64(), v.size, [None, pa.py_buffer(v)])
+
+
 _MAX_DISTINCT = 16
 
 
@@ -134,6 +140,12 @@ def string_array(pa, values):
         left &= ~same
         nxt = np.flatnonzero(left[start:])
         start = start + int(nxt[0]) if nxt.size else n
+    if len(distinct) == 1:  # one value (a constant column): its bytes repeated
+        b = distinct[0]
+        if n * len(b) < 2**31:
+            offsets = np.arange(n + 1, dtype=np.int32) * np.int32(len(b))
+            return pa.Array.from_buffers(pa.string(), n, [None, pa.py_buffer(offsets),
+                                                          pa.py_buffer(b * n)])
     lengths = np.array([len(b) for b in distinct] or [0], dtype=np.int64)
     row_len = lengths[codes]
     offsets = np.zeros(n + 1, dtype=np.int64)
@@ -319,12 +331,28 @@ class TableWriter:
 
     def _csv_rows(self, batch):
         """CSV text of some rows: floats cast to strings, then pyarrow's CSV writer."""
-        pa, pc = self._pa, self._pc
-        cols = [c if c.type == pa.string() else pc.cast(c, pa.string()) for c in batch.columns]
+        pa = self._pa
+        cols = [c if c.type == pa.string() else self._float_text(c) for c in batch.columns]
         text = pa.RecordBatch.from_arrays(cols, schema=self._text_schema)
         sink = pa.BufferOutputStream()
         self._pcsv.write_csv(text, sink, write_options=self._csv_options)
         return sink.getvalue()
+
+    def _float_text(self, c):
+        """``cast(c, string)``; a column of long runs of one value (a grid's slow axes, a
+        constant, zeros) casts one value per run and repeats its text (``take``)."""
+        pa, pc = self._pa, self._pc
+        n = len(c)
+        if n >= 64:
+            # runs of the same bits: -0.0 is not 0.0 here, a NaN is its own run
+            bits = np.frombuffer(c.buffers()[1], dtype=np.int64, count=c.offset + n)[c.offset:]
+            starts = np.flatnonzero(bits[1:] != bits[:-1]) + 1
+            if starts.size < n // 8:
+                starts = np.concatenate([np.zeros(1, np.int64), starts])
+                lengths = np.diff(np.append(starts, n))
+                text = pc.cast(c.take(_int_array(pa, starts)), pa.string())
+                return text.take(_int_array(pa, np.repeat(np.arange(starts.size), lengths)))
+        return pc.cast(c, pa.string())
 
     def _write_all(self, parts) -> None:
         """Write a block's text (its parts in order); on a failure the file is cut back
