@@ -72,18 +72,28 @@ HEAVY = ("numba", "scipy", "pyarrow", "pandas", "matplotlib", "cvxpy", "clarabel
          "distributed")
 
 
+def _peak_rss_mb() -> float:
+    """This process's peak RSS (``VmHWM``: ``ru_maxrss`` would carry the parent's peak
+    across the exec of a subprocess)."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    import resource  # pragma: no cover - not Linux
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def probe(n: int, fmt: str, folder: str) -> dict:
     """In this (fresh) process: peak RSS after imports + a warm-up sweep, then of the sweep."""
-    import resource
-
     params = footqp.load_parameters()
     run_sweep(params, grid(20_000), out=os.path.join(folder, "warm." + fmt), progress=False)
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    base = _peak_rss_mb()
     t = time.perf_counter()
     g = grid(n)
     run_sweep(params, g, out=os.path.join(folder, "big." + fmt), progress=False)
     elapsed = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = _peak_rss_mb()
     return {"rows": g.n_rows, "fmt": fmt, "base_mb": base, "peak_mb": peak,
             "seconds": elapsed, "imported": [m for m in HEAVY if m in sys.modules]}
 
@@ -202,7 +212,7 @@ def main(argv=None) -> int:
         sizes = [int(float(x)) for x in args.memory.split(",") if x.strip()]
         lines += [
             "",
-            "Peak memory (`ru_maxrss`), each sweep in a fresh process, over the peak after the "
+            "Peak memory (`VmHWM`), each sweep in a fresh process, over the peak after the "
             "imports and a 20,000-row warm-up sweep (the increment is what the sweep itself "
             "holds: it must not grow with the rows):",
             "",
