@@ -291,7 +291,7 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
             cut = min(cut, rec["pos"])
             continue
         sol = parts[0] if len(parts) == 1 else type(parts[0]).concatenate(parts)
-        whole = idx.size == limit  # then idx is 0..limit-1: a copy, not a scatter
+        whole = idx.size == limit  # then idx is 0..limit-1: no scatter
         for k, v in sol.columns(scale).items():
             dtype = object if k == "status" else float
             if k == "status":  # two shared str objects, not one new str per row
@@ -299,8 +299,8 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
                 fb = u != _STATUS[0]
                 if np.all(u[fb] == _STATUS[1]):
                     v = _STATUS[fb.astype(np.intp)]
-            if whole:
-                out[k] = np.array(v, dtype=dtype)  # its own memory (the writer thread reads it)
+            if whole:  # the solution's own arrays (this call's, never reused): no copy
+                out[k] = np.asarray(v, dtype=dtype)
                 continue
             if k not in out:
                 out[k] = np.empty(limit, dtype=dtype)
