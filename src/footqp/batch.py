@@ -386,6 +386,8 @@ def _iter_chunks(
         jac_inputs = parse_batch_inputs(params, jacobian, moment=mode_moment,
                                         heel_load="heel_load" in cols)
 
+    flat = np.zeros((min(n, int(chunk_size)), N_RAYS))  # theta of heel-down rows
+    flat.setflags(write=False)
     for start in range(0, n, int(chunk_size)):
         stop = min(n, start + int(chunk_size))
         sl = slice(start, stop)
@@ -431,7 +433,8 @@ def _iter_chunks(
         else:
             r0 = np.zeros(m)
 
-        theta = ray_angles(params, h)
+        # heel down on every row (a fixed foot's batch): theta = arcsin(0) = 0 exactly
+        theta = ray_angles(params, h) if h.any() else flat[:m]
         cos_theta = None
         support = None
         if offsets is not None:
@@ -535,7 +538,10 @@ def _iter_chunks(
                 arms = terms.head_x * cos_theta - terms.talus_y * np.sin(theta)
             else:
                 arms = moment_arms(params, theta)
-            np.einsum("nj,nj->n", np.broadcast_to(arms, R.shape), R, out=M)
+            if arms.ndim == 1:  # one set of arms for the chunk (heel down)
+                np.einsum("nj,j->n", R, arms, out=M)
+            else:
+                np.einsum("nj,nj->n", arms, R, out=M)
             M += xR * R0
             heel_gap[...] = np.nan
         jac = None
