@@ -68,6 +68,10 @@ def solve(
     if tolerance is not None and solver is not None:
         for key in TOLERANCE_OPTIONS.get(solver, ()):
             opts[key] = tolerance
+    if solver is not None:
+        from .qpsolvers_ import WORK_LIMITS
+
+        opts.update(WORK_LIMITS.get(solver.lower(), lambda qp: {})(qp))
     opts.update(options)
     t1 = time.perf_counter()
     try:

@@ -15,7 +15,7 @@ import numpy as np
 from ..problem import QuadraticProgram
 from ._base import SolverResult
 
-__all__ = ["TOLERANCE_OPTIONS", "solve"]
+__all__ = ["TOLERANCE_OPTIONS", "WORK_LIMITS", "solve"]
 
 #: qpsolvers solver -> the option names a tolerance is mapped to (solvers not
 #: listed, e.g. the exact active-set solvers daqp and quadprog, ignore it).
@@ -31,6 +31,18 @@ TOLERANCE_OPTIONS: dict[str, tuple[str, ...]] = {
     "cvxopt": ("abstol", "reltol", "feastol"),
     "ecos": ("abstol", "reltol", "feastol"),
 }
+
+
+def _highs_limit(qp: QuadraticProgram) -> dict:
+    """HiGHS' QP solver has no iteration limit by default and was seen to run for
+    minutes (never returning) on a 10-variable contact QP whose ``P, q`` were scaled
+    by ``1e-6``; a solve of these sizes takes tens of iterations."""
+    return {"qp_iteration_limit": max(10_000, 100 * (qp.n + qp.m_eq + qp.m_in))}
+
+
+#: backend -> the work limit footqp sets unless the caller gives its own option (a
+#: backend without a finite default limit must not hang a solve).
+WORK_LIMITS = {"highs": _highs_limit}
 
 
 def solve(
@@ -57,6 +69,7 @@ def solve(
     if tolerance is not None:
         for key in TOLERANCE_OPTIONS.get(subsolver, ()):
             opts[key] = tolerance
+    opts.update(WORK_LIMITS.get(subsolver, lambda qp: {})(qp))
     opts.update(options)
     opts.setdefault("verbose", False)
     t0 = time.perf_counter()
