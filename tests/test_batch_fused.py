@@ -229,3 +229,38 @@ def test_moment_rows_with_their_own_alpha_match_single_solves(foot_params):
         assert np.abs(batch.T[i] - s.T).max() <= AGREE, i
         assert abs(batch.heel_gap[i] - s.heel_gap) <= AGREE, i
     assert (batch.R0 == 0).any() and (batch.R0 > 0).any()
+
+
+def test_mapped_output_arrays_behave_as_numpy_arrays():
+    """Large outputs come from a prefaulted anonymous map: the right shape and dtype,
+    C-contiguous, writable, kept alive by their views; small ones are numpy.empty."""
+    import gc
+
+    from footqp.batch import _output_array
+
+    for dtype in (np.float64, np.int32, np.bool_):
+        a = _output_array((1000, 10), dtype, mapped_bytes=1)
+        assert a.shape == (1000, 10) and a.dtype == dtype
+        assert a.flags.c_contiguous and a.flags.writeable and a.base is not None
+        a[...] = 1
+        view = a[:, :5]
+        del a
+        gc.collect()
+        view[3, 2] = 0
+        assert view.sum() == 1000 * 5 - 1
+    small = _output_array((10, 3), np.float64)
+    assert small.shape == (10, 3) and small.flags.owndata
+
+
+def test_solve_many_in_mapped_outputs_is_the_same(foot_params, monkeypatch):
+    """solve_many with every output mapped gives the same numbers, bit for bit."""
+    rng = np.random.default_rng(13)
+    kw = {"beta_deg": rng.uniform(-5, 5, 200), "heel_height_cm": rng.uniform(0, 12, 200),
+          "alpha_deg": rng.uniform(1, 50, 200), "chunk_size": 64}
+    plain = footqp.solve_many(foot_params, **kw)
+    monkeypatch.setattr(footqp.batch, "_MAPPED_BYTES", 1)
+    mapped = footqp.solve_many(foot_params, **kw)
+    assert mapped.R.base is not None and not mapped.R.flags.owndata
+    for name in ("R", "T", "M", "R0", "gap", "slack", "floor", "heel_gap", "residual",
+                 "iterations", "fallback"):
+        assert np.array_equal(getattr(plain, name), getattr(mapped, name), equal_nan=True)

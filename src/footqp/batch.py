@@ -151,6 +151,36 @@ class BatchSolution:
         return cls(**out)
 
 
+#: Output arrays from this size on are mapped prefaulted (:func:`_output_array`).
+_MAPPED_BYTES = 16 << 20
+
+
+def _output_array(shape, dtype=float, *, mapped_bytes: int | None = None) -> np.ndarray:
+    """An uninitialised array for a whole batch's results.
+
+    From ``mapped_bytes`` on (default :data:`_MAPPED_BYTES`), an anonymous memory map
+    with its pages faulted in by the map call itself (``MAP_POPULATE``, Linux): numpy's
+    own large arrays ask for transparent huge pages, whose first touch can stall on
+    memory compaction (measured here: 0.03 to 1 s for the ~210 MB of a 10^6-case
+    batch, against a steady 0.06 s mapped this way).  The array owns the map (its
+    ``base``); it is unmapped with the
+    last view.  Elsewhere (small arrays, no ``MAP_POPULATE``): ``numpy.empty``.
+    """
+    import mmap
+
+    dtype = np.dtype(dtype)
+    nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    populate = getattr(mmap, "MAP_POPULATE", None)
+    limit = _MAPPED_BYTES if mapped_bytes is None else mapped_bytes
+    if nbytes < max(limit, 1) or populate is None:
+        return np.empty(shape, dtype)
+    try:
+        buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | populate)
+    except (OSError, ValueError):  # pragma: no cover - no map for it: numpy's allocator
+        return np.empty(shape, dtype)
+    return np.frombuffer(buf, dtype=dtype).reshape(shape)
+
+
 #: The solver's arrays :func:`solve_many` preallocates for the whole batch.
 _KKT_OUT = ("x", "y", "z", "w", "residual", "iterations", "fallback")
 
@@ -620,10 +650,11 @@ def solve_many(params: FootParameters, **kwargs) -> BatchSolution:
     # kernels write there), no per-chunk arrays to copy or concatenate afterwards.
     n_ineq = 1 if kwargs.get("moment") is not None else 0
     width = 2 * N_RAYS
-    out = {"x": np.empty((n, width)), "y": np.empty((n, 1)), "z": np.empty((n, n_ineq)),
-           "w": np.empty((n, width)), "residual": np.empty(n),
-           "iterations": np.empty(n, np.int32), "fallback": np.empty(n, bool),
-           "M": np.empty(n), "R0": np.empty(n), "floor": np.empty(n), "heel_gap": np.empty(n)}
+    shapes = {"x": (n, width), "y": (n, 1), "z": (n, n_ineq), "w": (n, width), "residual": (n,),
+              "iterations": (n,), "fallback": (n,), "M": (n,), "R0": (n,), "floor": (n,),
+              "heel_gap": (n,)}
+    types = {"iterations": np.int32, "fallback": np.bool_}
+    out = {k: _output_array(v, types.get(k, np.float64)) for k, v in shapes.items()}
     jacobians = []
     pos = 0
     for part in _iter_chunks(params, out=out, **kwargs):
