@@ -17,6 +17,8 @@ Where things are:
 - :mod:`~footqp.sweep.tables`: reading CSV / Parquet tables strictly.
 - :mod:`~footqp.sweep.blocks`: solving a block, finding its first bad row.
 - :mod:`~footqp.sweep.writers`: atomic CSV / Parquet writers.
+- :mod:`~footqp.sweep.pipeline`: the writer thread (block k written while block k+1
+  is solved).
 - :mod:`~footqp.sweep.dataset`: ``out="DIR/"``, a partitioned Parquet dataset, each
   block solved and written by one task (a Dask worker).
 - :mod:`~footqp.sweep.run`: :func:`run_sweep` (checks, progress, signals).
