@@ -370,3 +370,17 @@ def test_grid_dataset_on_dask_builds_rows_on_the_workers(tmp_path, foot_params):
     assert summary.rows == g.n_rows == 4004 and summary.workers == 2
     assert len(list((tmp_path / "ds").iterdir())) == 14
     assert pq.read_table(tmp_path / "ds").equals(pq.read_table(tmp_path / "one.parquet"))
+
+
+@pytest.mark.parametrize("values", [
+    ["solved"] * 9,  # a constant column: its bytes repeated
+    ["flexible", "rigid", "flexible", "rigid", "rigid"],
+    ["a", "é", "", "a", "ü̈"],  # non-ASCII and empty text
+    [f"value{i}" for i in range(40)],  # more distinct values than the codes path takes
+    [np.str_("paper"), "exact"],  # str subclasses
+    [],
+])
+def test_string_columns_from_numpy_equal_pyarrow_array(values):
+    got = writers.string_array(pa, np.array(values, dtype=object))
+    got.validate(full=True)
+    assert got.equals(pa.array([str(v) for v in values], type=pa.string()))

@@ -109,6 +109,26 @@ def float_array(pa, values):
                                  null_count=n_null)
 
 
+def _repeated(pa, b: bytes, n: int):
+    """A string array of ``n`` times the UTF-8 bytes ``b``."""
+    offsets = np.arange(n + 1, dtype=np.int32) * np.int32(len(b))
+    return pa.Array.from_buffers(pa.string(), n, [None, pa.py_buffer(offsets),
+                                                  pa.py_buffer(b * n)])
+
+
+def _listed(pa, items: list):
+    """A string array of a list of ``str`` (without pyarrow.array, which imports pandas)."""
+    if not all(isinstance(x, str) for x in items):
+        return pa.array(items, type=pa.string())  # not text: pyarrow says what is wrong
+    enc = [x.encode() for x in items]
+    offsets = np.zeros(len(enc) + 1, dtype=np.int64)
+    np.cumsum(np.fromiter(map(len, enc), dtype=np.int64, count=len(enc)), out=offsets[1:])
+    if offsets[-1] >= 2**31:  # pragma: no cover - blocks are at most 10^6 rows
+        return pa.array(items, type=pa.string())
+    return pa.Array.from_buffers(pa.string(), len(enc), [
+        None, pa.py_buffer(offsets.astype(np.int32)), pa.py_buffer(b"".join(enc))])
+
+
 def _int_array(pa, values):
     """An int64 Arrow array on a NumPy buffer (no pyarrow.array: it imports pandas)."""
     v = np.ascontiguousarray(values, dtype=np.int64)
@@ -126,6 +146,8 @@ def string_array(pa, values):
     """
     v = np.asarray(values, dtype=object)
     n = v.size
+    if n and type(v[0]) is str and len(v[0]) * n < 2**31 and bool(np.all(v == v[0])):
+        return _repeated(pa, v[0].encode(), n)  # one value (a constant column)
     codes = np.zeros(n, dtype=np.intp)
     distinct: list[bytes] = []
     left = np.ones(n, dtype=bool)
@@ -133,25 +155,19 @@ def string_array(pa, values):
     while start < n:
         x = v[start]
         if type(x) is not str or len(distinct) == _MAX_DISTINCT:
-            return pa.array(v.tolist(), type=pa.string())
+            return _listed(pa, v.tolist())
         same = v == x
         codes[same] = len(distinct)
         distinct.append(x.encode())
         left &= ~same
         nxt = np.flatnonzero(left[start:])
         start = start + int(nxt[0]) if nxt.size else n
-    if len(distinct) == 1:  # one value (a constant column): its bytes repeated
-        b = distinct[0]
-        if n * len(b) < 2**31:
-            offsets = np.arange(n + 1, dtype=np.int32) * np.int32(len(b))
-            return pa.Array.from_buffers(pa.string(), n, [None, pa.py_buffer(offsets),
-                                                          pa.py_buffer(b * n)])
     lengths = np.array([len(b) for b in distinct] or [0], dtype=np.int64)
     row_len = lengths[codes]
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(row_len, out=offsets[1:])
     if offsets[-1] >= 2**31:  # pragma: no cover - blocks are at most 10^6 rows
-        return pa.array(v.tolist(), type=pa.string())
+        return _listed(pa, v.tolist())
     width = int(lengths.max()) if n else 0
     table = np.zeros((len(distinct) or 1, max(width, 1)), dtype=np.uint8)
     for i, b in enumerate(distinct):
