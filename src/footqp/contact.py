@@ -315,23 +315,63 @@ def exact_point(qp, active, tolerance: float, failures: list | None = None,
                            bounds, a, gr, amax, gmax, tolerance, True)
         if type(point) is tuple:
             return point
-    # the general method decides (from the set the iteration reached)
+    # the general method decides (from the set the iteration reached); its
+    # least-squares consistency test and Lemke's pivots use absolute tolerances, so
+    # where it fails it is run again on P and q divided by the power of two nearest
+    # max |P| (exact: the same minimiser, multipliers divided by s) -- the verdict
+    # must not depend on the units of the energy, as the certificate's does not
     from .solvers.active_set import solve_active_set
 
-    try:
-        x, y, z, _, (bounds, ineq), _, _ = solve_active_set(qp, (bounds, ineq))
-    except np.linalg.LinAlgError as exc:
-        if failures is not None:
-            failures.append(f"{name}: polish failed ({exc})")
-        return None
-    point = _certified(qp, np.asarray(x, float), float(y[0]),
-                       float(z[0]) if has_ineq else 0.0, has_ineq, b0, h0, bounds, a, gr,
+    start = (bounds.copy(), ineq.copy())
+    reason = ""
+    for s in (1.0, _energy_scale(qp.P)):
+        if s == 1.0 and reason:
+            break  # already normalised: nothing else to try
+        sub = qp if s == 1.0 else _scaled_energy(qp, s)
+        try:
+            x, y, z, _, (bounds, ineq), _, _ = solve_active_set(
+                sub, (start[0].copy(), start[1].copy()))
+        except np.linalg.LinAlgError as exc:
+            reason = f"{name}: polish failed ({exc})"
+            continue
+        point = _certified(qp, np.asarray(x, float), float(y[0]) * s,
+                           float(z[0]) * s if has_ineq else 0.0, has_ineq, b0, h0, bounds, a,
+                           gr, amax, gmax, tolerance, False)
+        if type(point) is tuple:
+            return point
+        reason = f"{name}: inaccurate answer ({point} > {tolerance:.0e})"
+    if failures is not None:
+        failures.append(reason)
+    return None
+    point = _certified(qp, np.asarray(x, float), float(y[0]) * s,
+                       float(z[0]) * s if has_ineq else 0.0, has_ineq, b0, h0, bounds, a, gr,
                        amax, gmax, tolerance, False)
     if type(point) is tuple:
         return point
     if failures is not None:
         failures.append(f"{name}: inaccurate answer ({point} > {tolerance:.0e})")
     return None
+
+
+def _energy_scale(P) -> float:
+    """The power of two nearest ``max |P|`` (1 for a zero or non-finite scale): dividing
+    ``P`` and ``q`` by it is exact in floating point (barring underflow)."""
+    m = float(np.abs(P).max(initial=0.0))
+    if not (0.0 < m < np.inf):
+        return 1.0
+    return float(np.ldexp(1.0, int(np.round(np.log2(m)))))
+
+
+def _scaled_energy(qp, s: float):
+    """``qp`` with ``P / s`` and ``q / s`` (the same minimiser; multipliers divided by
+    ``s``), built as a trusted problem from the checked one."""
+    from .problem import QuadraticProgram
+
+    P = qp.P / s
+    q = qp.q / s
+    P.setflags(write=False)
+    q.setflags(write=False)
+    return QuadraticProgram._trusted(P, q, qp.A, qp.b, qp.G, qp.h, qp.lb, qp.names, qp.name)
 
 
 def _certified(qp, x_raw, y0, z0, has_ineq, b0, h0, bounds, a, gr, amax, gmax, tolerance,

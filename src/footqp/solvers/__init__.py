@@ -204,11 +204,16 @@ def solve_qp(
     ------
     ProblemDataError
         ``P`` is not symmetric or not positive semidefinite
-        (:meth:`~footqp.problem.QuadraticProgram.check_convex`).
+        (:meth:`~footqp.problem.QuadraticProgram.check_convex`), or the QP has no
+        variables.
     SolverSettingError
         An accuracy that is not a named one or a number in ``(0, 1e-3]``.
     """
     info = get_solver_info(solver)
+    if qp.n == 0:  # (every backend's and the scaling's reductions need a variable)
+        from ..errors import ProblemDataError
+
+        raise ProblemDataError(f"{qp._label}the QP has no variables (n = 0): nothing to solve")
     qp.check_convex()
     module = sys.modules.get(info.qualname) or importlib.import_module(info.qualname)
     sub = solver.split(":", 1)[1] if ":" in solver else None
