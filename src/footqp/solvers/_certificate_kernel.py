@@ -39,7 +39,8 @@ def _row_norm(G, j):  # pragma: no cover
 def certificate_row(A, G, b, h, q, x, y, z, w, g, clipped, k, cap):  # pragma: no cover
     """``KKTResiduals.max`` of row ``k`` (``g = P x + q``; ``A``, ``G`` the row's
     ``(me, n)``, ``(mi, n)``), and at least ``clipped[k] / primal_scale`` (how far below 0
-    the point was before it was clipped); ``inf`` for NaN.  The one row of
+    the point was before it was clipped); ``inf`` when the result is NaN or any of the
+    row's ``x, y, z, w, g, q, b, h, clipped`` is not finite.  The one row of
     :func:`certificate_rows`, inlined into the batch kernels' last pass so a settled
     row is certified on its returned data as it is written."""
     n = x.shape[1]
@@ -88,7 +89,17 @@ def certificate_row(A, G, b, h, q, x, y, z, w, g, clipped, k, cap):  # pragma: n
             gx += G[j, i] * x[k, i]
         comp = max(comp, abs(min(z[k, j] * _row_norm(G, j) / sd, (h[k, j] - gx) / sp)))
     r = max(primal / sp, dual / sd, comp, clipped[k] / sp)
-    return r if r == r else np.inf
+    # numba's max(a, nan) is a (only a NaN first argument propagates): a NaN anywhere in
+    # the row's data would be dropped by the maxima above, so the row's numbers are
+    # checked on their own (v * 0 is 0 exactly for a finite v, NaN for inf and NaN)
+    fin = clipped[k] * 0.0
+    for i in range(n):
+        fin += x[k, i] * 0.0 + w[k, i] * 0.0 + g[k, i] * 0.0 + q[k, i] * 0.0
+    for j in range(me):
+        fin += y[k, j] * 0.0 + b[k, j] * 0.0
+    for j in range(mi):
+        fin += z[k, j] * 0.0 + h[k, j] * 0.0
+    return r if r == r and fin == 0.0 else np.inf
 
 
 @numba.njit(cache=True)
