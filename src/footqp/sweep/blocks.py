@@ -265,22 +265,32 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
 
     out: dict[str, np.ndarray] = {}
     counts: dict[str, int] = {}
-    for code in np.unique(codes[:cut]):
-        idx = np.flatnonzero(codes[:cut] == code)
+    # the usual block: every row in one group, passed as read-only views (no gathers)
+    single = cut == limit and limit > 0 and bool(np.all(codes == codes[0]))
+    for code in codes[:1] if single else np.unique(codes[:cut]):
+        idx = np.arange(limit) if single else np.flatnonzero(codes[:cut] == code)
         if idx.size == 0:
             continue
         i0 = idx[0]
+
+        def rows(a, idx=idx):
+            if not single:
+                return a[idx]
+            view = a[:limit]
+            view.flags.writeable = False
+            return view
+
         kw = {k: block[k][i0] for k in CATEGORICAL_COLUMNS}
-        kw["heel_height_cm"] = block["heel_height_cm"][idx]
-        kw["beta_deg"] = block["beta_deg"][idx]
-        kw["floor_offset_cm"] = offsets[idx]
+        kw["heel_height_cm"] = rows(block["heel_height_cm"])
+        kw["beta_deg"] = rows(block["beta_deg"])
+        kw["floor_offset_cm"] = rows(offsets)
         m = _MODES[int(mode[i0])]
         if m != "neither":
-            kw[m] = block[m][idx]
+            kw[m] = rows(block[m])
         if per_joint[i0]:
             kw["joint_alpha_deg"] = _alpha_matrix(params, block, joint_columns, idx)
         else:
-            kw["alpha_deg"] = block["alpha_deg"][idx]
+            kw["alpha_deg"] = rows(block["alpha_deg"])
         try:
             parts = list(iter_solve_many(params, chunk_size=int(idx.size), **kw))
         except (LoadCaseError, InfeasibleLoadError, IndeterminateError, SolverError) as exc:
