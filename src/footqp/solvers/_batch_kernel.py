@@ -309,7 +309,7 @@ LANES = 8
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _block_first_pass(U, B, D, alpha, p, Z, nz, count, threshold, a, aa, q, b, rows, nb,
-                      P4, T4, R4, L4, scale, shift, wk, ok, cold, X1, Y1, v, u):
+                      P4, T4, R4, L4, scale, shift, wk, ok, cold, X1, Y1, v, u, fuse):
     """The first stages of rows ``rows[:nb]`` side by side (lane ``ln``: row ``rows[ln]``,
     lanes past ``nb`` repeat the last row).  Per lane, operation for operation the
     arithmetic of the one-row code: the Hessian ``P4[:, :, ln]`` (:func:`family_rows`),
@@ -319,7 +319,9 @@ def _block_first_pass(U, B, D, alpha, p, Z, nz, count, threshold, a, aa, q, b, r
     and with it the first pass of the row's active-set iteration, the
     equality-constrained QP ``min 1/2 x'P x + q'x, a'x = b`` on the null space of
     ``a``: ``x = x_p + Z u`` with ``x_p = a b / a'a`` and ``(Z'P Z) u = -Z'(P x_p + q)``,
-    then the multiplier ``y = -a'(P x + q) / a'a`` (``X1``, ``Y1``)."""
+    then the multiplier ``y = -a'(P x + q) / a'a`` (``X1``, ``Y1``), only when ``fuse``
+    (one equality row ``a``, ``Z`` its null basis: else ``cold`` is all ``False``, and
+    ``b``, which may have no column, is not read)."""
     n = P4.shape[0]
     m = Z.shape[1]
     W = LANES
@@ -392,6 +394,10 @@ def _block_first_pass(U, B, D, alpha, p, Z, nz, count, threshold, a, aa, q, b, r
             for ln in range(W):
                 R4[i, j, ln] = t1[ln] / dd[ln]
                 L4[i, j, ln] = t2[ln] / de[ln]
+    if not fuse:  # no null-space pass: every row's first pass is the elimination
+        for ln in range(W):
+            cold[ln] = False
+        return
     # the first pass on the null space (for the lanes whose Cholesky exists)
     for ln in range(W):
         k = rows[ln]
@@ -533,7 +539,7 @@ def family_rows(U, B, D, alpha, p, Z, threshold, A, G, q, b, h, max_iter,
         for ln in range(W):
             rows[ln] = k0 + min(ln, nb - 1)
         _block_first_pass(U, B, D, alpha, p, Z, nz, count, threshold, a, aa, q, b, rows, nb,
-                          P4, T4, R4, L4, scale, shift, wk, ok, cold, X1, Y1, v, u)
+                          P4, T4, R4, L4, scale, shift, wk, ok, cold, X1, Y1, v, u, fuse)
         for ln in range(nb):
             if not ok[ln]:
                 return k0 + ln

@@ -123,16 +123,20 @@ def _map_table(shared: SharedKKT, bits: int) -> tuple[np.ndarray, np.ndarray]:
     kept = shared.__dict__.get("_kernel_table")
     if kept is not None and kept[0] == len(shared._cache):
         return kept[1], kept[2]
+    # one snapshot of the cache, and the table keyed by the snapshot's size: another
+    # thread solving the same foot may add sets meanwhile, and a table kept under a size
+    # it does not hold would be reused without them (its rows asking for them forever)
+    items = list(shared._cache.items())
     slot = np.full(1 << bits, -1, np.int64)
-    found = [(c, m) for c, m in shared._cache.items() if m is not None]
-    for c, m in shared._cache.items():
+    found = [(c, m) for c, m in items if m is not None]
+    for c, m in items:
         if m is None:
             slot[c] = -2
     for i, (c, _) in enumerate(found):
         slot[c] = i
     s = shared.n + shared.me + shared.mi
     maps = (np.stack([m for _, m in found]) if found else np.zeros((0, s, s + shared.n)))
-    shared.__dict__["_kernel_table"] = (len(shared._cache), maps, slot)
+    shared.__dict__["_kernel_table"] = (len(items), maps, slot)
     return maps, slot
 
 
