@@ -547,8 +547,8 @@ def _iter_chunks(
                 f"> {tolerance:.0e}"
             )
         if into is not None and res.x is not into["x"]:  # solved elsewhere: copied in
-            for k in _KKT_OUT:
-                into[k][...] = getattr(res, k)
+            for field in _KKT_OUT:  # not `k`: that name holds the stiffness above
+                into[field][...] = getattr(res, field)
             res = BatchKKT(bounds=res.bounds, ineq=res.ineq, **into)
         if dest is None:
             dest = {"M": np.empty(m), "R0": np.empty(m), "floor": np.empty(m),
