@@ -211,3 +211,81 @@ def test_kernels_index_in_bounds_run_as_python():
         np.testing.assert_allclose(s.R, R, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(s.T, T, rtol=1e-12, atol=1e-14)
         assert max(res) <= footqp.problem.EXACT_TOLERANCE
+
+
+# A foot the batch kernels solve to a residual just above the tolerance (1.3e-10): rigid
+# metatarsals, joint alphas 12 orders apart, a support under four heads and the heel
+# carrying all but 1e-6 of the load (the heads' forces ~1e-6: the primal scale)
+_TIGHT = dict(
+    joint_alpha_deg=[10505.041206191307, 1605.5514198514475, 53.13350714586108,
+                     19999.31411787202, 718648.9523151023, 6.025947079974999e-06, 0.0,
+                     0.007032759542268763, 9.309633656500997e-06, 71.59331120050199],
+    beta_deg=21.05935849449161, heel_load=0.999999, metatarsals="rigid",
+    floor_offset_cm=[1.0072846853055357, 0.9679808074202176, 0.0, 0.5272133983556526,
+                     0.38136215578714])
+
+
+def test_a_row_the_kernel_leaves_just_above_tolerance_is_solved_again():
+    """The single path certifies this case (1e-15); the batch kernels leave 1.3e-10, so
+    the row is solved again by the single-QP method: the single path's numbers, flagged,
+    on the stacked (per-row Hessian) and the cached-inverse (one foot) kernels alike."""
+    alpha = dict(zip(PARAMS.joint_names, _TIGHT["joint_alpha_deg"], strict=True))
+    case = footqp.LoadCase(**{k: v for k, v in _TIGHT.items() if k != "joint_alpha_deg"},
+                           alpha_deg=alpha)
+    single = footqp.solve(footqp.assemble(PARAMS, case), solver="active-set")
+    other = np.full(10, 5.0)
+    for rows in ([_TIGHT["joint_alpha_deg"]], [other, _TIGHT["joint_alpha_deg"], other]):
+        n = len(rows)
+        k = 0 if n == 1 else 1
+        kw = {key: ([v] * n if key in ("beta_deg", "heel_load") else v)
+              for key, v in _TIGHT.items() if key != "joint_alpha_deg"}
+        kw["floor_offset_cm"] = [_TIGHT["floor_offset_cm"]] * n
+        got = footqp.solve_many(PARAMS.replace(), joint_alpha_deg=rows, **kw)
+        assert got.residual[k] <= footqp.batch.BATCH_TOLERANCE
+        assert got.status[k] == "solved-fallback"
+        np.testing.assert_allclose(got.R[k], single.R, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(got.T[k], single.T, rtol=1e-9, atol=1e-15)
+
+
+def test_a_wrong_row_is_refused_when_the_second_solve_is_wrong_too(monkeypatch):
+    """Kernel rows made wrong (perturbed cached inverses) and the single-QP method made
+    wrong as well: no answer passes, so solve_many names the first row."""
+    from footqp.solvers import active_set
+
+    real_table, real_solve = sb._map_table, active_set.solve_active_set
+
+    def table(shared, bits):
+        maps, slot = real_table(shared, bits)
+        return maps * (1.0 + 1e-3), slot
+
+    def solve(qp, start):
+        x, *rest = real_solve(qp, start)
+        return (x * (1.0 + 1e-3), *rest)
+
+    monkeypatch.setattr(sb, "_map_table", table)
+    monkeypatch.setattr(active_set, "solve_active_set", solve)
+    rng = np.random.default_rng(4)
+    with pytest.raises(footqp.errors.SolverError, match="row 0: KKT residual"):
+        footqp.solve_many(PARAMS.replace(), beta_deg=rng.uniform(-5, 5, 20),
+                          heel_load=rng.uniform(0, 0.9, 20), alpha_deg=13.7)
+
+
+@pytest.mark.parametrize("pos", [0, LANES - 1, LANES, 2 * LANES])
+@pytest.mark.parametrize("chunk", [LANES, 4096])
+def test_one_undetermined_row_is_named_wherever_it_sits(pos, chunk):
+    """One row of a per-row-foot batch (rigid metatarsals, alpha far below the
+    determinacy threshold) at a lane block's first or last row, or the batch's last:
+    IndeterminateError naming it, and iter_solve_many yields the chunks before it."""
+    n = 2 * LANES + 1
+    alpha = np.linspace(5.0, 10.0, n)
+    alpha[pos] = 1e-12
+    kw = dict(alpha_deg=alpha, metatarsals="rigid", heel_load=np.full(n, 0.3),
+              beta_deg=np.linspace(-10, 10, n), chunk_size=chunk)
+    with pytest.raises(footqp.errors.IndeterminateError, match=f"row {pos}:"):
+        footqp.solve_many(PARAMS, **kw)
+    done = 0
+    with pytest.raises(footqp.errors.IndeterminateError, match=f"row {pos}:"):
+        for part in footqp.iter_solve_many(PARAMS, **kw):
+            assert (part.residual <= footqp.batch.BATCH_TOLERANCE).all()
+            done += len(part)
+    assert done == pos // chunk * chunk

@@ -130,30 +130,46 @@ def test_a_wrong_null_space_pass_is_refused_by_the_kernel(foot_params):
 
 
 def test_solve_many_refuses_a_wrong_kernel_row(foot_params, monkeypatch):
-    """The same wrong basis through solve_many (every case its own foot): an error,
-    never the numbers."""
+    """The same wrong basis through solve_many (every case its own foot): an error, or
+    the refused rows solved again by the single-QP method (flagged) -- never the
+    kernel's numbers."""
+    rng = np.random.default_rng(2)
+    kw = dict(heel_height_cm=rng.uniform(0, 12, 50), beta_deg=rng.uniform(-5, 5, 50),
+              alpha_deg=rng.uniform(1, 50, 50))
+    right = footqp.solve_many(foot_params, **kw)
     wrong = null_basis(np.concatenate([np.ones(4), [3.0], np.zeros(5)]))
     monkeypatch.setattr(footqp.batch, "_null_basis", lambda a: wrong)
-    rng = np.random.default_rng(2)
-    with pytest.raises(SolverError, match="KKT residual"):
-        footqp.solve_many(foot_params, heel_height_cm=rng.uniform(0, 12, 50),
-                          beta_deg=rng.uniform(-5, 5, 50), alpha_deg=rng.uniform(1, 50, 50))
+    try:
+        got = footqp.solve_many(foot_params.replace(), **kw)
+    except SolverError as exc:
+        assert "KKT residual" in str(exc)
+        return
+    assert got.fallback.any() and (got.residual <= footqp.batch.BATCH_TOLERANCE).all()
+    np.testing.assert_allclose(got.R, right.R, rtol=1e-9, atol=1e-12)
 
 
 def test_fixed_foot_kernel_refuses_a_wrong_inverse(foot_params, monkeypatch):
     """The fixed-foot kernel certifies each row it settles: cached KKT maps made wrong
-    (a perturbed inverse) give rows the certificate refuses, and solve_many raises."""
+    (a perturbed inverse) give rows the certificate refuses: solve_many raises, or
+    those rows are solved again by the single-QP method (flagged, the right numbers)."""
     real = sbatch._map_table
 
     def perturbed(shared, bits):
         maps, slot = real(shared, bits)
         return maps * (1.0 + 1e-3), slot
 
-    monkeypatch.setattr(sbatch, "_map_table", perturbed)
     rng = np.random.default_rng(8)
-    with pytest.raises(SolverError, match="KKT residual"):
-        footqp.solve_many(foot_params, beta_deg=rng.uniform(-5, 5, 40),
-                          heel_load=rng.uniform(0, 0.9, 40), alpha_deg=13.7)
+    kw = dict(beta_deg=rng.uniform(-5, 5, 40), heel_load=rng.uniform(0, 0.9, 40),
+              alpha_deg=13.7)
+    right = footqp.solve_many(foot_params.replace(), **kw)
+    monkeypatch.setattr(sbatch, "_map_table", perturbed)
+    try:
+        got = footqp.solve_many(foot_params, **kw)
+    except SolverError as exc:
+        assert "KKT residual" in str(exc)
+        return
+    assert got.fallback.all() and (got.residual <= footqp.batch.BATCH_TOLERANCE).all()
+    np.testing.assert_allclose(got.R, right.R, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("window", [LANES + 5, 2 * LANES - 3])

@@ -188,7 +188,8 @@ _KKT_OUT = ("x", "y", "z", "w", "residual", "iterations", "fallback")
 _FEET_CACHED = 256
 
 
-def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache, out=None) -> BatchKKT:
+def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache, out=None,
+                   retry_above=None) -> BatchKKT:
     """Solve the rows of each distinct foot with that foot's shared KKT inverses (one
     foot: into ``out``, as :func:`footqp.solvers.batch.solve_batch`)."""
     if which.min() == which.max():  # one foot: its rows in order
@@ -207,9 +208,10 @@ def _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh, cache, out=None)
             P = hessian(first[g : g + 1])[0]
             shared = cache[key] = SharedKKT(P, A, G)
         if len(rows) == q.shape[0]:  # one foot: its rows in order, nothing to regroup
-            return solve_batch(shared.P, q, A, b, G, hh, shared=shared, out=out)
+            return solve_batch(shared.P, q, A, b, G, hh, shared=shared, out=out,
+                               retry_above=retry_above)
         parts.append((rows, solve_batch(shared.P, q[rows], A, b[rows], G, hh[rows],
-                                        shared=shared)))
+                                        shared=shared, retry_above=retry_above)))
     m = q.shape[0]
     out = {}
     for name in ("x", "y", "z", "w", "bounds", "ineq", "residual", "iterations", "fallback"):
@@ -522,7 +524,7 @@ def _iter_chunks(
             if not all(f.tobytes() in shared_cache for f in feet):
                 _check_determinate(hessian(first), A[0], which, start)
             res = _solve_by_foot(hessian, feet, first, which, q, A, b, G, hh,
-                                 shared_cache, into)
+                                 shared_cache, into, tolerance)
             hess = None
         elif a.ndim == 1 and kinematics == "paper" and jac_inputs is None:
             # a Hessian per row, never stacked: assembled (case_hessians' arithmetic),
@@ -531,14 +533,14 @@ def _iter_chunks(
             res, bad_row = solve_family(
                 terms.units_sum[100:], terms.bone_flat[100:], terms.inv_stiffness_diag,
                 np.deg2rad(a), _ray_scale(cos_theta), _null_basis(A[0]),
-                DETERMINACY_THRESHOLD, q, A, b, G, hh, out=into)
+                DETERMINACY_THRESHOLD, q, A, b, G, hh, out=into, retry_above=tolerance)
             if res is None:
                 raise IndeterminateError(f"row {start + bad_row}: {INDETERMINATE_MESSAGE}")
             hess = None
         else:
             hess = hessian(slice(None))
             _check_determinate(hess, A[0], np.arange(m), start)
-            res = solve_batch(hess, q, A, b, G, hh, out=into)
+            res = solve_batch(hess, q, A, b, G, hh, out=into, retry_above=tolerance)
         bad = ~(res.residual <= tolerance)
         if np.any(bad):
             i = int(np.argmax(bad))

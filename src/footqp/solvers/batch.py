@@ -153,6 +153,7 @@ def solve_batch(
     ineq0: np.ndarray | None = None,
     max_iter: int = 30,
     out: dict | None = None,
+    retry_above: float | None = None,
 ) -> BatchKKT:
     """Solve ``N`` QPs ``min 1/2 x'P x + q'x, A x = b, G x <= h, x >= 0`` exactly.
 
@@ -172,6 +173,11 @@ def solve_batch(
         mi)``, ``w (N, n)``, ``residual (N,)``, ``iterations (N,) int32``, ``fallback (N,)
         bool`` (e.g. row slices of a whole batch's arrays): written in place and
         returned in the :class:`BatchKKT`, no copy.
+    retry_above
+        Rows the kernel settled whose certificate is not ``<= retry_above`` are solved
+        again by the single-QP method (its elimination on the free rows only is more
+        accurate than a batch solve when the forces are many orders below the load) and
+        keep whichever answer certifies better (``fallback`` marks the second).
     """
     q = np.asarray(q, float)
     N, n = q.shape
@@ -218,27 +224,61 @@ def solve_batch(
     pending = np.flatnonzero(status == UNSETTLED)
     stuck = [np.flatnonzero(status == SINGULAR)]  # singular KKT on a set: single-QP method
     pending = np.concatenate([pending, *stuck]).astype(int)
+    arrays = (q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq, residual, iterations,
+              fallback)
     if pending.size:
-        from ..problem import QuadraticProgram
-        from .active_set import solve_active_set
-
-        for k in pending:
-            qp = QuadraticProgram(
-                P=P[k] if P.ndim == 3 else P, q=q[k], A=A[k] if A.ndim == 3 else A, b=b[k],
-                G=G[k] if G.ndim == 3 else G, h=h[k], lb=np.zeros(n),
-            )
-            xk, yk, zk, _, (bk, ik), it, _ = solve_active_set(qp, (bounds[k], ineq[k]))
-            x[k], y[k], z[k], bounds[k], ineq[k] = xk, yk, zk, bk, ik
-            iterations[k] += it
-            fallback[k] = True
-
-    if pending.size:
-        # weakly active variables a rounding error below 0: clipped, the clipped part
-        # counted in the certificate (a large one fails it); the kernel did the others
-        _finish(P[pending] if P.ndim == 3 else P, A, G, q, x, y, z, bounds, pending, g, w,
-                clipped)
-        _certify(A, G, b, h, q, x, y, z, w, g, clipped, pending, residual)
+        _single_qp(lambda rows: P[rows] if P.ndim == 3 else P, pending, *arrays)
+    if retry_above is not None:
+        _retry(lambda rows: P[rows] if P.ndim == 3 else P, retry_above, *arrays)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback)
+
+
+def _single_qp(hessians, rows, q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq, residual,
+               iterations, fallback) -> None:
+    """``rows`` solved by the single-QP method (:func:`.active_set.solve_active_set`, from
+    their last active sets), finished and certified on their returned data.
+    ``hessians(rows)``: their ``P``, shared ``(n, n)`` or ``(len(rows), n, n)``."""
+    from ..problem import QuadraticProgram
+    from .active_set import solve_active_set
+
+    n = q.shape[1]
+    Pr = hessians(rows)
+    for j, k in enumerate(rows):
+        qp = QuadraticProgram(
+            P=Pr[j] if Pr.ndim == 3 else Pr, q=q[k], A=A[k] if A.ndim == 3 else A, b=b[k],
+            G=G[k] if G.ndim == 3 else G, h=h[k], lb=np.zeros(n),
+        )
+        xk, yk, zk, _, (bk, ik), it, _ = solve_active_set(qp, (bounds[k], ineq[k]))
+        x[k], y[k], z[k], bounds[k], ineq[k] = xk, yk, zk, bk, ik
+        iterations[k] += it
+        fallback[k] = True
+    # weakly active variables a rounding error below 0: clipped, the clipped part
+    # counted in the certificate (a large one fails it); the kernel did the others
+    _finish(Pr, A, G, q, x, y, z, bounds, rows, g, w, clipped)
+    _certify(A, G, b, h, q, x, y, z, w, g, clipped, rows, residual)
+
+
+def _retry(hessians, above, q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq, residual,
+           iterations, fallback) -> None:
+    """Rows whose certificate is not ``<= above`` solved again by :func:`_single_qp`;
+    each keeps the answer that certifies better (the first on a tie or a failure)."""
+    rows = np.flatnonzero(~(residual <= above))
+    if not rows.size:
+        return
+    kept = [a[rows].copy() for a in (x, y, z, w, g, clipped, bounds, ineq, residual,
+                                     fallback)]
+    try:
+        _single_qp(hessians, rows, q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq,
+                   residual, iterations, fallback)
+    except np.linalg.LinAlgError:  # no second answer: the first stands (and fails)
+        better = np.zeros(rows.size, bool)
+    else:
+        old = kept[8]
+        better = (residual[rows] < old) | (np.isnan(old) & ~np.isnan(residual[rows]))
+    back = rows[~better]
+    for a, v in zip((x, y, z, w, g, clipped, bounds, ineq, residual, fallback), kept,
+                    strict=True):
+        a[back] = v[~better]
 
 
 def _finish(P, A, G, q, x, y, z, bounds, rows, g, w, clipped) -> None:
@@ -273,7 +313,7 @@ def family_hessians(U, B, D, alpha, p) -> np.ndarray:
 
 
 def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: int = 30,
-                 out: dict | None = None):
+                 out: dict | None = None, retry_above: float | None = None):
     """Solve ``N`` QPs whose Hessians are one family, assembled, checked and solved in
     one compiled pass (no ``(N, n, n)`` stack): ``P_k = (alpha_k U + B) * (p_k p_k') + D``.
 
@@ -282,7 +322,7 @@ def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: in
     row is solved its Hessian must pass the determinacy rule (``Z' P_k Z -
     threshold * max_i P_k,ii`` positive definite, ``Z`` a basis of the equalities'
     null space: :func:`footqp.formulation.determinate`).  ``out``: preallocated outputs,
-    as :func:`solve_batch`'s.
+    and ``retry_above``, as :func:`solve_batch`'s.
 
     Returns
     -------
@@ -311,19 +351,16 @@ def solve_family(U, B, D, alpha, p, Z, threshold, q, A, b, G, h, *, max_iter: in
     if bad >= 0:
         return None, int(bad)
     pending = np.flatnonzero((status == UNSETTLED) | (status == SINGULAR))
-    if pending.size:  # the single-QP method, then the point prepared as solve_batch does
-        from ..problem import QuadraticProgram
-        from .active_set import solve_active_set
 
-        Pk = family_hessians(U, B, D, alpha[pending], p[pending])
-        for j, k in enumerate(pending):
-            qp = QuadraticProgram(P=Pk[j], q=q[k], A=A, b=b[k], G=G, h=h[k], lb=np.zeros(n))
-            xk, yk, zk, _, (bk, ik), it, _ = solve_active_set(qp, (bounds[k], ineq[k]))
-            x[k], y[k], z[k], bounds[k], ineq[k] = xk, yk, zk, bk, ik
-            iterations[k] += it
-            fallback[k] = True
-        _finish(Pk, A, G, q, x, y, z, bounds, pending, g, w, clipped)
-        _certify(A, G, b, h, q, x, y, z, w, g, clipped, pending, residual)
+    def hessians(rows):
+        return family_hessians(U, B, D, alpha[rows], p[rows])
+
+    arrays = (q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq, residual, iterations,
+              fallback)
+    if pending.size:  # the single-QP method, then the point prepared as solve_batch does
+        _single_qp(hessians, pending, *arrays)
+    if retry_above is not None:
+        _retry(hessians, retry_above, *arrays)
     return BatchKKT(x, y, z, w, bounds, ineq, residual, iterations, fallback), -1
 
 
