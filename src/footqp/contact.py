@@ -283,8 +283,10 @@ def exact_point(qp, active, tolerance: float, failures: list | None = None,
     fails the certificate, the general method
     (:func:`footqp.solvers.active_set.solve_active_set`: non-negative least squares
     multipliers, Lemke's pivoting as its last resort) from the set it reached, as
-    :class:`footqp.PreparedFoot` does.  Either answer is certified on exactly the
-    returned data (the terms of :class:`~footqp.problem.KKTResiduals`,
+    :class:`footqp.PreparedFoot` does; where that fails too, once more on ``P / s``,
+    ``q / s`` (``s`` the power of two nearest ``max |P|``: its absolute tolerances then
+    meet the data in the same units whatever the energy's).  Either answer is certified
+    on exactly the returned data (the terms of :class:`~footqp.problem.KKTResiduals`,
     :func:`footqp.solvers._contact_kernel.certificate`): ``x`` clipped at 0 only within
     the tolerance, ``w`` the gradient on the active bounds (and, for the kernel's
     point, every bound it calls active holding exactly 0, so the lifted heads and slack
