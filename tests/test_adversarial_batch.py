@@ -289,3 +289,25 @@ def test_one_undetermined_row_is_named_wherever_it_sits(pos, chunk):
             assert (part.residual <= footqp.batch.BATCH_TOLERANCE).all()
             done += len(part)
     assert done == pos // chunk * chunk
+
+
+def test_degenerate_vertex_multipliers_are_refitted():
+    """The moment at its upper limit (all the load on head 2, the heel unloaded): the
+    moment equality, the heel inequality and eight bounds meet at one vertex, and the
+    batch kernel's and the single-QP method's multipliers (y ~ 123) fail the
+    certificate (1.0); fitted again at the point (sign-feasible least squares), the row
+    is the single path's answer, flagged."""
+    alpha = [844.2550849535713, 0.13908305227175086, 0.45189056606963734,
+             0.48860983880484693, 0.004208437686193096, 85.65552988406593,
+             0.10885608740080488, 54826.08610587401, 0.0, 27901.04367239054]
+    beta, moment = 23.17862461501857, 0.5867469879518072
+    case = footqp.LoadCase(alpha_deg=dict(zip(PARAMS.joint_names, alpha, strict=True)),
+                           beta_deg=beta, moment=moment)
+    single = footqp.solve(footqp.assemble(PARAMS, case), solver="active-set")
+    got = footqp.solve_many(PARAMS.replace(), joint_alpha_deg=[alpha], beta_deg=[beta],
+                            moment=[moment])
+    assert got.residual[0] <= footqp.batch.BATCH_TOLERANCE
+    assert got.status[0] == "solved-fallback"
+    np.testing.assert_allclose(got.R[0], single.R, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(got.T[0], single.T, rtol=1e-9, atol=1e-12)
+    assert got.R0[0] == pytest.approx(float(single.R0), abs=1e-12)

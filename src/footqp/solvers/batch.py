@@ -260,25 +260,61 @@ def _single_qp(hessians, rows, q, A, b, G, h, x, y, z, w, g, clipped, bounds, in
 
 def _retry(hessians, above, q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq, residual,
            iterations, fallback) -> None:
-    """Rows whose certificate is not ``<= above`` solved again by :func:`_single_qp`;
-    each keeps the answer that certifies better (the first on a tie or a failure)."""
-    rows = np.flatnonzero(~(residual <= above))
-    if not rows.size:
-        return
-    kept = [a[rows].copy() for a in (x, y, z, w, g, clipped, bounds, ineq, residual,
-                                     fallback)]
-    try:
-        _single_qp(hessians, rows, q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq,
-                   residual, iterations, fallback)
-    except np.linalg.LinAlgError:  # no second answer: the first stands (and fails)
-        better = np.zeros(rows.size, bool)
-    else:
-        old = kept[8]
-        better = (residual[rows] < old) | (np.isnan(old) & ~np.isnan(residual[rows]))
-    back = rows[~better]
-    for a, v in zip((x, y, z, w, g, clipped, bounds, ineq, residual, fallback), kept,
-                    strict=True):
-        a[back] = v[~better]
+    """Rows whose certificate is not ``<= above`` solved again by :func:`_single_qp`,
+    then (those still above) their multipliers fitted anew at their point
+    (:func:`_refit_multipliers`: at a degenerate vertex the equality and inequality rows
+    are dependent on the active bounds, and a solve's multipliers can be far from the
+    small sign-feasible ones); each row keeps the answer that certifies best (the
+    first on a tie or a failure)."""
+    arrays = (q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq, residual, iterations,
+              fallback)
+    for attempt in (_single_qp, _refit_multipliers):
+        rows = np.flatnonzero(~(residual <= above))
+        if not rows.size:
+            return
+        kept = [a[rows].copy() for a in (x, y, z, w, g, clipped, bounds, ineq, residual,
+                                         fallback)]
+        try:
+            attempt(hessians, rows, *arrays)
+        except (np.linalg.LinAlgError, ValueError):  # no second answer: the first stands
+            better = np.zeros(rows.size, bool)
+        else:
+            old = kept[8]
+            better = (residual[rows] < old) | (np.isnan(old) & ~np.isnan(residual[rows]))
+        back = rows[~better]
+        for a, v in zip((x, y, z, w, g, clipped, bounds, ineq, residual, fallback), kept,
+                        strict=True):
+            a[back] = v[~better]
+
+
+def _refit_multipliers(hessians, rows, q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq,
+                       residual, iterations, fallback) -> None:
+    """``rows``' multipliers fitted at their (clipped) point on the active set the point
+    itself shows (bounds at 0, inequalities within a rounding error of ``h``):
+    :func:`.active_set.sign_feasible_multipliers`; finished and certified again."""
+    from ..problem import QuadraticProgram
+    from .active_set import sign_feasible_multipliers
+
+    n = q.shape[1]
+    Pr = hessians(rows)
+    for j, k in enumerate(rows):
+        Gk = G[k] if G.ndim == 3 else G
+        xk = np.maximum(x[k], 0.0)
+        qp = QuadraticProgram(
+            P=Pr[j] if Pr.ndim == 3 else Pr, q=q[k], A=A[k] if A.ndim == 3 else A, b=b[k],
+            G=Gk, h=h[k], lb=np.zeros(n),
+        )
+        gx = Gk @ xk
+        near = 1e-12 * np.maximum(np.maximum(np.abs(h[k]), np.abs(gx)), 1.0)
+        bk, ik = xk <= 0.0, np.abs(h[k] - gx) <= near
+        fit = sign_feasible_multipliers(qp, xk, bk, ik)
+        if fit is None:
+            continue
+        y[k], z[k] = fit[0], fit[1]
+        bounds[k], ineq[k] = bk, ik
+        fallback[k] = True
+    _finish(Pr, A, G, q, x, y, z, bounds, rows, g, w, clipped)
+    _certify(A, G, b, h, q, x, y, z, w, g, clipped, rows, residual)
 
 
 def _finish(P, A, G, q, x, y, z, bounds, rows, g, w, clipped) -> None:
