@@ -311,3 +311,43 @@ def test_degenerate_vertex_multipliers_are_refitted():
     np.testing.assert_allclose(got.R[0], single.R, rtol=1e-9, atol=1e-13)
     np.testing.assert_allclose(got.T[0], single.T, rtol=1e-9, atol=1e-12)
     assert got.R0[0] == pytest.approx(float(single.R0), abs=1e-12)
+
+
+def test_mapped_outputs_are_independent_picklable_and_fall_back(monkeypatch):
+    """Whole-batch outputs from an anonymous map (the threshold lowered so a small batch
+    takes that path): the same numbers as numpy's arrays; two solves share no memory;
+    writing R leaves T, gap and slack alone; a pickled copy equals the original; and
+    when the map cannot be made, numpy's allocator serves the same answers."""
+    import mmap
+    import pickle
+
+    rng = np.random.default_rng(9)
+    kw = dict(beta_deg=rng.uniform(-40, 40, 2 * LANES + 3),
+              heel_load=rng.uniform(0, 0.9, 2 * LANES + 3),
+              alpha_deg=rng.uniform(1, 50, 2 * LANES + 3), chunk_size=LANES + 1)
+    plain = footqp.solve_many(PARAMS, **kw)
+    monkeypatch.setattr(footqp.batch, "_MAPPED_BYTES", 1)
+    a = footqp.solve_many(PARAMS, **kw)
+    b = footqp.solve_many(PARAMS, **kw)
+    assert isinstance(a.R.base.base, (mmap.mmap, memoryview))  # the map, not numpy's
+    names = ("R", "T", "M", "R0", "gap", "slack", "floor", "residual", "iterations")
+    for k in names:
+        np.testing.assert_array_equal(getattr(a, k), getattr(plain, k), err_msg=k)
+        assert not np.shares_memory(getattr(a, k), getattr(b, k))
+    T, gap, slack = a.T.copy(), a.gap.copy(), a.slack.copy()
+    a.R[...] = -1.0
+    np.testing.assert_array_equal(a.T, T)
+    np.testing.assert_array_equal(a.gap, gap)
+    np.testing.assert_array_equal(a.slack, slack)
+    np.testing.assert_array_equal(b.R, plain.R)
+    c = pickle.loads(pickle.dumps(b))
+    for k in names:
+        np.testing.assert_array_equal(getattr(c, k), getattr(b, k), err_msg=k)
+
+    def no_map(*args, **kwargs):
+        raise OSError(12, "Cannot allocate memory")
+
+    monkeypatch.setattr(mmap, "mmap", no_map)
+    d = footqp.solve_many(PARAMS, **kw)
+    for k in names:
+        np.testing.assert_array_equal(getattr(d, k), getattr(plain, k), err_msg=k)
