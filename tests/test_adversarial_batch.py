@@ -351,3 +351,24 @@ def test_mapped_outputs_are_independent_picklable_and_fall_back(monkeypatch):
     d = footqp.solve_many(PARAMS, **kw)
     for k in names:
         np.testing.assert_array_equal(getattr(d, k), getattr(plain, k), err_msg=k)
+
+
+def test_a_row_the_single_qp_method_cannot_solve_is_refused_not_raised_raw(monkeypatch):
+    """Rows left to the single-QP method (no kernel iteration allowed) when that method
+    fails (numpy's LinAlgError): each row NaN and certified inf -- a row the caller
+    names -- never numpy's exception or a number."""
+    from footqp.solvers import active_set
+
+    def fail(qp, start):
+        raise np.linalg.LinAlgError("active-set and Lemke both failed")
+
+    foot = footqp.assemble(PARAMS, footqp.LoadCase(alpha_deg=5.0, heel_load=0.2))
+    qp = foot.contact_problem
+    P, A = np.asarray(qp.P), np.atleast_2d(qp.A)
+    q = np.repeat(np.asarray(qp.q)[None], 3, axis=0)
+    b, G, h = np.full((3, 1), float(qp.b[0])), np.zeros((0, 10)), np.zeros((3, 0))
+    ok = sb.solve_batch(P, q, A, b, G, h, max_iter=0)
+    assert ok.fallback.all() and (ok.residual <= footqp.problem.EXACT_TOLERANCE).all()
+    monkeypatch.setattr(active_set, "solve_active_set", fail)
+    res = sb.solve_batch(P, q, A, b, G, h, max_iter=0, retry_above=1e-10)
+    assert np.isinf(res.residual).all() and np.isnan(res.x).all()

@@ -236,7 +236,8 @@ def solve_batch(
 def _single_qp(hessians, rows, q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq, residual,
                iterations, fallback) -> None:
     """``rows`` solved by the single-QP method (:func:`.active_set.solve_active_set`, from
-    their last active sets), finished and certified on their returned data.
+    their last active sets), finished and certified on their returned data (a row it
+    cannot solve is NaN, certified ``inf``: the caller names it).
     ``hessians(rows)``: their ``P``, shared ``(n, n)`` or ``(len(rows), n, n)``."""
     from ..problem import QuadraticProgram
     from .active_set import solve_active_set
@@ -248,9 +249,13 @@ def _single_qp(hessians, rows, q, A, b, G, h, x, y, z, w, g, clipped, bounds, in
             P=Pr[j] if Pr.ndim == 3 else Pr, q=q[k], A=A[k] if A.ndim == 3 else A, b=b[k],
             G=G[k] if G.ndim == 3 else G, h=h[k], lb=np.zeros(n),
         )
-        xk, yk, zk, _, (bk, ik), it, _ = solve_active_set(qp, (bounds[k], ineq[k]))
-        x[k], y[k], z[k], bounds[k], ineq[k] = xk, yk, zk, bk, ik
-        iterations[k] += it
+        try:
+            xk, yk, zk, _, (bk, ik), it, _ = solve_active_set(qp, (bounds[k], ineq[k]))
+        except np.linalg.LinAlgError:  # no answer: NaN, which the certificate refuses
+            x[k], y[k], z[k] = np.nan, np.nan, np.nan
+        else:
+            x[k], y[k], z[k], bounds[k], ineq[k] = xk, yk, zk, bk, ik
+            iterations[k] += it
         fallback[k] = True
     # weakly active variables a rounding error below 0: clipped, the clipped part
     # counted in the certificate (a large one fails it); the kernel did the others
@@ -276,7 +281,7 @@ def _retry(hessians, above, q, A, b, G, h, x, y, z, w, g, clipped, bounds, ineq,
                                          fallback)]
         try:
             attempt(hessians, rows, *arrays)
-        except (np.linalg.LinAlgError, ValueError):  # no second answer: the first stands
+        except ValueError:  # no second answer: the first stands
             better = np.zeros(rows.size, bool)
         else:
             old = kept[8]
