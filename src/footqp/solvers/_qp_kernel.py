@@ -11,6 +11,7 @@ numbers; tests/test_scaling.py checks them against the numpy references.
 from __future__ import annotations
 
 import functools
+import math
 
 try:
     import numba
@@ -20,8 +21,21 @@ except ImportError as exc:  # pragma: no cover - numba is a core dependency
     ) from exc
 import numpy as np
 
-__all__ = ["MAX_N", "clarabel_data", "convexity", "ruiz_hessian", "ruiz_layout", "unscale"]
+__all__ = ["ENERGY_EXPONENT", "MAX_N", "clarabel_data", "convexity", "energy_scale",
+           "ruiz_hessian", "ruiz_layout", "unscale"]
 
+
+#: ``P / energy_scale(P, q)`` has its largest entry in ``[2^(k-1), 2^k)`` for this ``k``:
+#: a unit for the energy that does not depend on the caller's.  Chosen on
+#: ``benchmarks/bench_solvers.py --quick`` (success over every set and unpolished
+#: setting of Clarabel, OSQP, PIQP, ProxQP, HiGHS, SCS, summed: 2478 with the old
+#: unit-dependent scaling; k = 0: 2711, 2: 2835, 4: 2894, 5: 2951, 6: 2993, 8: 3073,
+#: 10: 3139), the largest k that costs no set any case but HiGHS's stiff ones (there
+#: HiGHS's own failures move from case to case with any change of the data): up to
+#: k = 4 SCS fails more of the paper set (95 -> 91 %), from k = 6 Clarabel stalls on a
+#: population case footqp.solve then refuses, from k = 8 HiGHS at high accuracy fails
+#: more of the population (99 -> 95 %).
+ENERGY_EXPONENT = 5
 
 #: Largest ``n`` of :func:`ruiz_hessian` (numpy sums at most 128 terms without recursion).
 MAX_N = 128
@@ -80,6 +94,23 @@ def ruiz_layout(n: int, me: int, mi: int) -> tuple[int, ...]:
 
 
 @numba.njit(cache=True)
+def energy_scale(P, q):  # pragma: no cover
+    """:func:`footqp.solvers.scaling.energy_scale`: ``2^(e - ENERGY_EXPONENT)`` with
+    ``max |P| = m 2^e``, ``0.5 <= m < 1`` (``max |q|`` when ``P = 0``; 1 when both are
+    zero or not finite)."""
+    m = 0.0
+    for i in range(P.shape[0]):
+        for j in range(P.shape[1]):
+            m = max(m, abs(P[i, j]))
+    if not m > 0.0:
+        for i in range(q.shape[0]):
+            m = max(m, abs(q[i]))
+    if not (m > 0.0 and m < np.inf):
+        return 1.0
+    return math.ldexp(1.0, math.frexp(m)[1] - ENERGY_EXPONENT)
+
+
+@numba.njit(cache=True)
 def ruiz_hessian(P, q, A, b, G, h, lb, iterations):  # pragma: no cover
     """:func:`footqp.solvers.scaling._scale_qp` with ``method="hessian"``, for
     ``1 <= n <= MAX_N``.
@@ -111,15 +142,17 @@ def ruiz_hessian(P, q, A, b, G, h, lb, iterations):  # pragma: no cover
     E = out[o:o + me]
     o += me
     F = out[o:o + mi]
+    # P and q read as P / s, q / s (s a power of two: exact), as _scale_qp does
+    s = energy_scale(P, q)
     for i in range(n):  # Jacobi: 1/sqrt(diag P) where positive, else 1
-        d = P[i, i]
+        d = P[i, i] / s
         D[i] = 1.0 / np.sqrt(d) if d > 0.0 else 1.0
     col = np.empty(n)
     final = False  # Ps = D P D with the final D
     for _ in range(iterations):
         for i in range(n):
             for j in range(n):
-                Ps[i, j] = D[i] * P[i, j] * D[j]
+                Ps[i, j] = D[i] * (P[i, j] / s) * D[j]
         for j in range(n):
             m = 0.0
             for i in range(n):
@@ -141,10 +174,10 @@ def ruiz_hessian(P, q, A, b, G, h, lb, iterations):  # pragma: no cover
     if not final:
         for i in range(n):
             for j in range(n):
-                Ps[i, j] = D[i] * P[i, j] * D[j]
+                Ps[i, j] = D[i] * (P[i, j] / s) * D[j]
     qmax = 0.0
     for i in range(n):
-        qs[i] = D[i] * q[i]
+        qs[i] = D[i] * (q[i] / s)
         qmax = max(qmax, abs(qs[i]))
     for j in range(n):
         m = 0.0
@@ -166,7 +199,7 @@ def ruiz_hessian(P, q, A, b, G, h, lb, iterations):  # pragma: no cover
             Gs[j, i] = F[j] * G[j, i] * D[i]
     for i in range(n):
         lbs[i] = lb[i] / D[i]
-    return out, c
+    return out, c / s
 
 
 @numba.njit(cache=True)

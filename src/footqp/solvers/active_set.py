@@ -17,6 +17,7 @@ pivoting (:mod:`.lemke`) and then verifies that answer on its own active set.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -46,29 +47,30 @@ def kkt_on_active_set(qp: QuadraticProgram, bounds: np.ndarray, ineq: np.ndarray
     can certify it.  An inconsistent system raises ``numpy.linalg.LinAlgError``.
     """
     n, me = qp.n, qp.m_eq
+    s, K0, rhs0 = _normalised_kkt(qp)
     keep = np.concatenate((~bounds, _TRUE[:me] if me <= 8 else np.ones(me, bool), ineq))
     if keep.all():  # nothing fixed (the first pass from an empty set): the KKT system
-        K, rhs = qp.kkt_matrix, qp.shifted_rhs
+        K, rhs = K0, rhs0
     else:
         drop = ~keep
-        K = np.where(keep[:, None] & keep, qp.kkt_matrix, 0.0)
+        K = np.where(keep[:, None] & keep, K0, 0.0)
         K[drop, drop] = 1.0
-        rhs = np.where(keep, qp.shifted_rhs, 0.0)
+        rhs = np.where(keep, rhs0, 0.0)
     try:
         sol = np.linalg.solve(K, rhs)
         singular = False
     except np.linalg.LinAlgError as exc:
         sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
-        if not np.abs(K @ sol - rhs).max() <= 1e-10 * max(1.0, np.abs(rhs).max()):
+        if not _consistent(K, sol, rhs, n):
             raise np.linalg.LinAlgError(
                 "the active set gives an inconsistent KKT system"
             ) from exc
         singular = True
     x = qp.lb + sol[:n]
-    y = sol[n : n + me]
-    z = sol[n + me :]
-    if bounds.any():
-        w = np.where(bounds, qp.kkt_matrix[:n] @ sol + _P_lb(qp) + qp.q, 0.0)
+    y = sol[n : n + me] * s  # (the system's multipliers are y / s, z / s)
+    z = sol[n + me :] * s
+    if bounds.any():  # the gradient P x + q + A'y + G'z on the active bounds
+        w = np.where(bounds, (K0[:n] @ sol - rhs0[:n]) * s, 0.0)
     else:
         w = np.zeros(n)
     if singular:
@@ -84,11 +86,40 @@ _TRUE = np.ones(8, bool)
 _TRUE.setflags(write=False)
 
 
-def _P_lb(qp: QuadraticProgram) -> np.ndarray:
-    """``P lb``, memoized per problem (the problem is immutable)."""
-    v = qp.memo.get("P_lb")
+def _consistent(K: np.ndarray, sol: np.ndarray, rhs: np.ndarray, n: int) -> bool:
+    """Whether the least-squares ``sol`` solves ``K sol = rhs`` to ``1e-10`` of the
+    terms' scale, the first ``n`` rows (stationarity: the units of the gradient) and
+    the others (the constraints: the units of ``x``) each against their own: one
+    scale for both (it used to be ``max(1, |rhs|)``) let ``P, q`` times 1e12 pass a
+    point that misses the constraints by 1e-8, and ``P, q`` times 1e-12 refuse an
+    exact one."""
+    r = np.abs(K @ sol - rhs)
+    size = np.maximum(np.abs(K) @ np.abs(sol), np.abs(rhs))
+    return bool(r[:n].max(initial=0.0) <= 1e-10 * max(size[:n].max(initial=0.0), _TINY)
+                and r[n:].max(initial=0.0) <= 1e-10 * max(size[n:].max(initial=0.0), _TINY))
+
+
+def _normalised_kkt(qp: QuadraticProgram) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(s, K, rhs)``: the KKT system ``[[P / s, A', G'], [A, 0, 0], [G, 0, 0]]``,
+    ``[-(q + P lb) / s; b - A lb; h - G lb]`` (unknowns ``x - lb, y / s, z / s``), ``s``
+    the power of two of ``max |P|`` (of ``max |q|`` if ``P = 0``), memoized per problem.
+
+    Dividing by ``s`` is exact, so the system, hence its solution and every decision on
+    it, is the same bits for ``P, q`` and ``2^j P, 2^j q``; on ``P`` itself, partial
+    pivoting weighed the stationarity rows against the constraint rows by the units of
+    the energy (``P, q`` times ``2^21`` left a random foot's constraint 5e-11 off)."""
+    v = qp.memo.get("kkt_pow2")
     if v is None:
-        v = qp.memo["P_lb"] = qp.P @ qp.lb
+        n = qp.n
+        s = _pow2(float(np.abs(qp.P).max(initial=0.0))
+                  or float(np.abs(qp.q).max(initial=0.0)))
+        K = np.array(qp.kkt_matrix)
+        K[:n, :n] /= s
+        rhs = np.array(qp.shifted_rhs)
+        rhs[:n] /= s
+        K.setflags(write=False)
+        rhs.setflags(write=False)
+        v = qp.memo["kkt_pow2"] = (s, K, rhs)
     return v
 
 
@@ -110,10 +141,14 @@ def sign_feasible_multipliers(qp: QuadraticProgram, x: np.ndarray, bounds: np.nd
     GS = qp.G[ineq]
     EB = np.eye(qp.n)[:, bounds]
     M = np.hstack([qp.A.T, -qp.A.T, GS.T, -EB])
+    # on -g / s (s a power of two of the gradient's scale: exact), as nnls's own
+    # tolerances are absolute: the same decisions whatever the units of P and q
+    s = _pow2(max(np.abs(g).max(initial=0.0), np.abs(qp.q).max(initial=0.0)))
     try:
-        u, _ = nnls(M, -g, maxiter=50 * max(1, M.shape[1]))
+        u, _ = nnls(M, -g / s, maxiter=50 * max(1, M.shape[1]))
     except RuntimeError:  # iteration limit
         return None
+    u = u * s
     scale = max(np.abs(g).max(initial=0.0), np.abs(qp.q).max(initial=0.0),
                 np.abs(M * u).max(initial=0.0), np.finfo(float).tiny)
     if not np.abs(M @ u + g).max(initial=0.0) <= 1e-12 * scale:
@@ -138,6 +173,13 @@ def _tolerances(qp: QuadraticProgram, x, y, z, w) -> tuple[float, float]:
 
 
 _TINY = float(np.finfo(float).tiny)
+
+
+def _pow2(m: float) -> float:
+    """``2^e`` with ``m = f 2^e``, ``0.5 <= f < 1`` (1 for ``m`` zero or not finite)."""
+    if not 0.0 < m < np.inf:
+        return 1.0
+    return math.ldexp(1.0, math.frexp(m)[1])
 
 
 def solve_active_set(
@@ -183,8 +225,12 @@ def solve_active_set(
     res = lemke.solve(qp, tolerance=None, subsolver=None)
     if res.x is None or not res.success:
         raise np.linalg.LinAlgError(f"active-set and Lemke both failed ({res.status})")
-    bounds = res.w > (res.x - qp.lb)
-    ineq = res.z > (qp.h - qp.G @ res.x)
+    # Lemke's answer is complementary: on each pair one of (multiplier, gap) is zero
+    # up to rounding; the larger one *in its own units* (the dual scale, the primal
+    # scale: the ratio of the two tolerances) tells whether the constraint is active
+    tp, td = _tolerances(qp, res.x, res.y, res.z, res.w)
+    bounds = res.w * tp > (res.x - qp.lb) * td
+    ineq = res.z * tp > (qp.h - qp.G @ res.x) * td
     try:
         x, y, z, w = kkt_on_active_set(qp, bounds, ineq)
     except np.linalg.LinAlgError:  # keep Lemke's own (exact up to pivoting) answer

@@ -22,6 +22,7 @@ refinement), so the answer is exact to rounding whatever the pivoting history.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -117,7 +118,11 @@ def lemke(
     # data whatever its units (a Hessian of 1e-12 or 1e12).
     D = _equilibrate(M0)
     M = D[:, None] * M0 * D[None, :]
-    q = D * q0
+    # and q divided by the power of two of its largest entry (the LCP is homogeneous in
+    # z, w and q): the ratio and tie tests then compare numbers of unit size, the same
+    # for q and 2^j q
+    sq = _pow2(np.abs(q0).max(initial=0.0))
+    q = D * q0 / sq
     if max_iterations is None:
         max_iterations = 50 * (k + 1)
     if k == 0 or np.all(q0 >= 0):
@@ -188,11 +193,20 @@ def lemke(
         vb = vb + np.linalg.solve(B, q - B @ vb)  # one step of iterative refinement
     except np.linalg.LinAlgError:
         vb = T[:, -1].copy()
-    if not np.all(np.isfinite(vb)) or vb.min() < -1e-8 * max(1.0, np.abs(vb).max()):
+    # (relative to the basic values' own scale: no absolute floor)
+    if not np.all(np.isfinite(vb)) or vb.min() < -1e-8 * np.abs(vb).max():
         vb = T[:, -1].copy()  # ill-conditioned basis: keep the tableau values
     v = np.zeros(2 * k)
     v[basis] = np.maximum(vb, 0.0)
-    return LemkeResult(D * v[k:], True, status, iterations, basis.copy())
+    return LemkeResult(D * v[k:] * sq, True, status, iterations, basis.copy())
+
+
+def _pow2(m: float) -> float:
+    """``2^e`` with ``m = f 2^e``, ``0.5 <= f < 1`` (1 for ``m`` zero or not finite):
+    dividing by it is exact, and it is ``2^j`` times larger for ``2^j m``."""
+    if not 0.0 < m < np.inf:
+        return 1.0
+    return math.ldexp(1.0, math.frexp(m)[1])
 
 
 def _equilibrate(M: np.ndarray, sweeps: int = 10) -> np.ndarray:
@@ -225,6 +239,15 @@ def solve(
     """
     del tolerance, subsolver, warm_start
     t0 = time.perf_counter()
+    # Lemke runs on P / s, q / s (s the power of two of max |P|, of max |q| when P = 0:
+    # exact), the same numbers for 2^j P, 2^j q: x is the same and the multipliers are
+    # multiplied by s exactly, whatever the units of the energy.  (The LCP mixes x with
+    # the multipliers, so a rescale of P, q alone is no rescale of the LCP that the
+    # equilibration of :func:`lemke` could undo exactly.)
+    s = _pow2(float(np.abs(qp.P).max(initial=0.0)) or float(np.abs(qp.q).max(initial=0.0)))
+    if s != 1.0:
+        qp = QuadraticProgram._trusted(qp.P / s, qp.q / s, qp.A, qp.b, qp.G, qp.h, qp.lb,
+                                       qp.names, qp.name)
     lcp = qp.as_lcp()
     t1 = time.perf_counter()
     res = lemke(lcp, **options)
@@ -235,6 +258,8 @@ def solve(
                             setup_time=t1 - t0, solve_time=t2 - t1,
                             iterations=res.iterations, info=info)
     x, y, z, w = lcp.to_qp_solution(qp, res.z)
-    info["lcp_complementarity"] = float(np.abs(res.z * (lcp.M @ res.z + lcp.q)).max())
+    info["lcp_complementarity"] = float(np.abs(res.z * (lcp.M @ res.z + lcp.q)).max()) * s
+    if s != 1.0:
+        y, z, w = y * s, z * s, w * s  # exact: s is a power of two
     return SolverResult(x, y, z, w, True, res.status, NAME, setup_time=t1 - t0,
                         solve_time=t2 - t1, iterations=res.iterations, info=info)

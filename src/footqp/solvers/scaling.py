@@ -23,7 +23,15 @@ columns of the R variables, so ``D`` leaves the R block of ``P`` at ~1e-2 while
 the T block goes to ~1, and the condition number of the scaled Hessian *grows*
 (worst paper case: 260 unscaled, 2.6e3 KKT-Ruiz, 14 Hessian-Ruiz), which costs
 ADMM/first-order backends (OSQP, SCS) one to two digits.  The cost factor is
-``c = 1 / max(1, mean column norm of D P D, |D q|_inf)`` as in OSQP.
+``c = 1 / (s max(1, mean column norm of D P' D, |D q'|_inf))`` as in OSQP, where
+``P' = P / s``, ``q' = q / s`` and ``s`` a power of two with ``max |P'|`` in
+``[16, 32)`` (:func:`energy_scale`; the unit the backends did best in): every
+step (``D``, its clamp to ``[1e-4, 1e4]``, ``E``, ``F`` and the bound 1 in ``c``) runs on
+``P', q'``, which are the same numbers for
+``2^j P, 2^j q``; so the scaled problem a backend is handed is bit-for-bit the same
+whatever the units of the energy (only ``c`` changes, by ``2^-j``), and the backend's
+answer with it.  Without ``s`` the fixed clamps made the scaled variables depend on
+those units: Clarabel refused 180 of 200 feet with ``P, q`` times ``4^-12``.
 Multipliers map back as ``y = E y~ / c``, ``z = F z~ / c``, ``w = w~ / (c D)``.
 
 The default ``"hessian"`` scaling (problems of up to ``_qp_kernel.MAX_N`` = 128
@@ -42,6 +50,7 @@ import numpy as np
 from ..problem import QuadraticProgram
 from ._base import SolverResult
 from ._qp_kernel import MAX_N as _COMPILED_MAX_N
+from ._qp_kernel import energy_scale as _energy_scale
 from ._qp_kernel import ruiz_hessian, ruiz_layout
 from ._qp_kernel import unscale as _unscale_kernel
 
@@ -129,7 +138,12 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
     """The numpy definition of the scaling (the reference of the compiled
     ``"hessian"`` path, and the ``"kkt"`` method)."""
     n, me, mi = qp.n, qp.m_eq, qp.m_in
-    P, A, G = qp.P, qp.A, qp.G  # read-only: never modified here
+    A, G = qp.A, qp.G  # read-only: never modified here
+    # P and q in the units of the energy's own scale: divided by a power of two
+    # (exact), so everything below, and the scaled problem, is the same for P, q
+    # and for 2^j P, 2^j q (the clamps of D and of c below are then relative)
+    s = energy_scale(qp.P, qp.q)
+    P, q = qp.P / s, qp.q / s
     D, E, F = np.ones(n), np.ones(me), np.ones(mi)
     Ps = None  # D P D, kept when D is final
     if method == "hessian":
@@ -180,7 +194,7 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
         Ps = None
     if Ps is None:
         Ps = D[:, None] * P * D[None, :]
-    qs = D * qp.q
+    qs = D * q
     c = 1.0 / max(1.0, float(np.abs(Ps).max(axis=0).sum()) / n, float(np.abs(qs).max()))
     scaled = _derived_qp(
         qp,
@@ -192,7 +206,15 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
         h=F * qp.h,
         lb=qp.lb / D,
     )
-    return scaled, Scaling(D, E, F, c)
+    return scaled, Scaling(D, E, F, c / s)
+
+
+def energy_scale(P: np.ndarray, q: np.ndarray) -> float:
+    """``2^(e - k)`` with ``max |P| = m 2^e``, ``0.5 <= m < 1`` and ``k =``
+    :data:`footqp.solvers._qp_kernel.ENERGY_EXPONENT` = 5 (``max |q|`` when ``P = 0``; 1
+    when both are zero or not finite): dividing ``P`` and ``q`` by it is exact in floating
+    point (barring underflow), and it is ``2^j`` times as large for ``2^j P``, ``2^j q``."""
+    return _energy_scale(P, q)
 
 
 def _derived_qp(qp: QuadraticProgram, **arrays) -> QuadraticProgram:
