@@ -113,8 +113,13 @@ def _normalised_kkt(qp: QuadraticProgram) -> tuple[float, np.ndarray, np.ndarray
         n = qp.n
         s = _pow2(float(np.abs(qp.P).max(initial=0.0))
                   or float(np.abs(qp.q).max(initial=0.0)))
-        K = np.array(qp.kkt_matrix)
-        K[:n, :n] /= s
+        me = qp.m_eq
+        K = np.zeros((n + me + qp.m_in, n + me + qp.m_in))  # as QuadraticProgram.kkt_matrix
+        np.divide(qp.P, s, out=K[:n, :n])
+        K[:n, n : n + me] = qp.A.T
+        K[n : n + me, :n] = qp.A
+        K[:n, n + me :] = qp.G.T
+        K[n + me :, :n] = qp.G
         rhs = np.array(qp.shifted_rhs)
         rhs[:n] /= s
         K.setflags(write=False)
