@@ -147,13 +147,13 @@ def sweep_files(tmp_path_factory):
                       metatarsals="flexible,rigid", floor_offset2_cm="0,0.15")
     run_sweep(params, grid, out=folder / "s.csv", progress=False, chunk_size=1000)
     run_sweep(params, grid, out=folder / "s.parquet", progress=False, chunk_size=1000)
-    return folder / "s.csv", folder / "s.parquet"
+    return folder / "s.csv", folder / "s.parquet", grid
 
 
 def test_sweep_csv_is_pyarrows_text_and_reads_back_bit_for_bit(sweep_files):
     import pyarrow.parquet as pq
 
-    csv_path, pq_path = sweep_files
+    csv_path, pq_path, _ = sweep_files
     table = pq.read_table(pq_path)
     names = table.column_names
     columns = {k: table.column(k).to_numpy(zero_copy_only=False) for k in names}
@@ -186,6 +186,13 @@ def test_sweep_csv_is_pyarrows_text_and_reads_back_bit_for_bit(sweep_files):
             assert np.array_equal(a[ok].view(np.uint64), b[ok].view(np.uint64)), k
         else:
             assert back.column(k).to_pylist() == table.column(k).to_pylist(), k
+
+
+def test_sweep_csv_to_stdout_is_the_same_bytes(sweep_files, capsysbinary):
+    """Streamed to stdout (the reused buffers written as they are) or to a file: one text."""
+    csv_path, _, grid = sweep_files
+    run_sweep(footqp.load_parameters(), grid, out=None, progress=False, chunk_size=1000)
+    assert capsysbinary.readouterr().out == csv_path.read_bytes()
 
 
 def test_text_columns_pyarrow_must_write_go_to_pyarrow():
