@@ -207,6 +207,11 @@ def main(argv=None) -> int:
         "The sweep times include everything `footqp sweep` does besides the command line: "
         "building the input blocks, solving, the output columns, writing to a temporary "
         "file, fsync and the rename.",
+        "",
+        "CSV text (pyarrow engine): each block's rows are formatted by the compiled "
+        "shortest-digits formatter `footqp.sweep._float_text` (byte-identical to pyarrow's "
+        "`cast(float64 -> string)` + CSV writer, checked in tests/test_csv_text.py), each "
+        "half block in its own thread, while the next block is solved.",
     ]
     if args.memory:
         sizes = [int(float(x)) for x in args.memory.split(",") if x.strip()]
