@@ -26,16 +26,17 @@ __all__ = ["ENERGY_EXPONENT", "MAX_N", "clarabel_data", "convexity", "energy_sca
 
 
 #: ``P / energy_scale(P, q)`` has its largest entry in ``[2^(k-1), 2^k)`` for this ``k``:
-#: a unit for the energy that does not depend on the caller's.  Chosen on
-#: ``benchmarks/bench_solvers.py --quick`` (success over every set and unpolished
-#: setting of Clarabel, OSQP, PIQP, ProxQP, HiGHS, SCS, summed: 2478 with the old
-#: unit-dependent scaling; k = 0: 2711, 2: 2835, 4: 2894, 5: 2951, 6: 2993, 8: 3073,
-#: 10: 3139), the largest k that costs no set any case but HiGHS's stiff ones (there
-#: HiGHS's own failures move from case to case with any change of the data): up to
-#: k = 4 SCS fails more of the paper set (95 -> 91 %), from k = 6 Clarabel stalls on a
-#: population case footqp.solve then refuses, from k = 8 HiGHS at high accuracy fails
-#: more of the population (99 -> 95 %).
-ENERGY_EXPONENT = 5
+#: a unit for the energy that does not depend on the caller's.  A tuning choice
+#: (measured with ``benchmarks/bench_solvers.py --quick``: success over every set and
+#: unpolished setting of Clarabel, OSQP, PIQP, ProxQP, HiGHS, SCS, summed: 2478 with
+#: the old unit-dependent scaling; k = 0: 2711, 1: 2769, 2: 2835, 4: 2894, 6: 2993,
+#: 8: 3073, 10: 3139).  Larger k suits the interior-point backends, but from k = 2 OSQP
+#: reports "solved inaccurate" at the foot's degenerate maximal lever (everything on
+#: head 2, tests/test_contact.py), from k = 6 Clarabel stalls on a population case and
+#: from k = 8 HiGHS at high accuracy fails more of the population; k = 1 costs only
+#: SCS (default accuracy: 2 of 42 paper, 3 of 100 population cases) and OSQP (high
+#: accuracy: 1 of 64 stiff cases) against the old scaling.
+ENERGY_EXPONENT = 1
 
 #: Largest ``n`` of :func:`ruiz_hessian` (numpy sums at most 128 terms without recursion).
 MAX_N = 128

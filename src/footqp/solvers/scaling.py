@@ -25,13 +25,13 @@ the T block goes to ~1, and the condition number of the scaled Hessian *grows*
 ADMM/first-order backends (OSQP, SCS) one to two digits.  The cost factor is
 ``c = 1 / (s max(1, mean column norm of D P' D, |D q'|_inf))`` as in OSQP, where
 ``P' = P / s``, ``q' = q / s`` and ``s`` a power of two with ``max |P'|`` in
-``[16, 32)`` (:func:`energy_scale`; the unit the backends did best in): every
+``[1, 2)`` (:func:`energy_scale`; the choice is measured there): every
 step (``D``, its clamp to ``[1e-4, 1e4]``, ``E``, ``F`` and the bound 1 in ``c``) runs on
 ``P', q'``, which are the same numbers for
 ``2^j P, 2^j q``; so the scaled problem a backend is handed is bit-for-bit the same
 whatever the units of the energy (only ``c`` changes, by ``2^-j``), and the backend's
 answer with it.  Without ``s`` the fixed clamps made the scaled variables depend on
-those units: Clarabel refused 180 of 200 feet with ``P, q`` times ``4^-12``.
+those units: Clarabel refused 191 of 200 random feet with ``P, q`` times ``4^-12``.
 Multipliers map back as ``y = E y~ / c``, ``z = F z~ / c``, ``w = w~ / (c D)``.
 
 The default ``"hessian"`` scaling (problems of up to ``_qp_kernel.MAX_N`` = 128
@@ -211,7 +211,7 @@ def _scale_qp(qp: QuadraticProgram, iterations: int, method: str):
 
 def energy_scale(P: np.ndarray, q: np.ndarray) -> float:
     """``2^(e - k)`` with ``max |P| = m 2^e``, ``0.5 <= m < 1`` and ``k =``
-    :data:`footqp.solvers._qp_kernel.ENERGY_EXPONENT` = 5 (``max |q|`` when ``P = 0``; 1
+    :data:`footqp.solvers._qp_kernel.ENERGY_EXPONENT` = 1 (``max |q|`` when ``P = 0``; 1
     when both are zero or not finite): dividing ``P`` and ``q`` by it is exact in floating
     point (barring underflow), and it is ``2^j`` times as large for ``2^j P``, ``2^j q``."""
     return _energy_scale(P, q)
