@@ -20,13 +20,8 @@ pcsv = pytest.importorskip("pyarrow.csv")
 
 import footqp  # noqa: E402
 from footqp.sweep import grid_table, run_sweep  # noqa: E402
-from footqp.sweep._float_text import format_block, format_floats  # noqa: E402
-from footqp.sweep.writers import (  # noqa: E402
-    _format_floats,
-    csv_block_bytes,
-    float_array,
-    record_batch,
-)
+from footqp.sweep._float_text import csv_block_bytes, format_block, format_floats  # noqa: E402
+from footqp.sweep.writers import _format_floats, float_array, record_batch  # noqa: E402
 
 _OPTIONS = pcsv.WriteOptions(include_header=False, quoting_style="none")
 

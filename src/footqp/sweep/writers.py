@@ -178,92 +178,6 @@ def string_array(pa, values):
                                                   pa.py_buffer(np.ascontiguousarray(data))])
 
 
-def _text_codes(values, m: int):
-    """A text column as (codes, its distinct values' UTF-8 bytes), or ``None`` when it is
-    not a few distinct ``str`` (as :func:`string_array` tells them)."""
-    v = np.asarray(values, dtype=object).reshape(-1)
-    if v.size != m:
-        return None
-    codes = np.zeros(m, dtype=np.int64)
-    if m == 0:
-        return codes, []
-    if type(v[0]) is str and bool(np.all(v == v[0])):
-        return codes, [v[0].encode()]
-    distinct: list[bytes] = []
-    left = np.ones(m, dtype=bool)
-    start = 0
-    while start < m:
-        x = v[start]
-        if type(x) is not str or len(distinct) == _MAX_DISTINCT:
-            return None
-        same = v == x
-        codes[same] = len(distinct)
-        distinct.append(x.encode())
-        left &= ~same
-        nxt = np.flatnonzero(left[start:])
-        start = start + int(nxt[0]) if nxt.size else m
-    return codes, distinct
-
-
-def csv_block_bytes(columns: Mapping[str, np.ndarray], names: Sequence[str],
-                    strings: Sequence[bool], m: int, pool=None, buffers: list | None = None):
-    """The CSV rows of a block (no header) formatted straight into bytes, or ``None``.
-
-    The same bytes as pyarrow's CSV writer on the block's Arrow batch (the float text
-    of ``cast(float64 -> string)``, NaN an empty cell, text unquoted), by the compiled
-    formatter :mod:`footqp.sweep._float_text`.  ``None`` when a text column is not a few
-    distinct plain ``str`` (many values, ``None``, a value that needs quotes): pyarrow
-    then writes the block (or says what is wrong).  With a ``pool`` (an executor) each
-    half of the block is formatted in its own thread (the formatter frees the GIL).
-    ``buffers`` (a list of two) keeps the two byte buffers from block to block: the
-    text returned is a view of them, valid until the next call with the same list.
-
-    Returns a list of byte arrays, in order.
-    """
-    from ._float_text import block_width, format_block
-
-    if m == 0:
-        return []
-    floats = [k for k, t in zip(names, strings, strict=True) if not t]
-    texts = [k for k, t in zip(names, strings, strict=True) if t]
-    codes = np.zeros((len(texts), m), dtype=np.int64)
-    words: list[bytes] = []
-    for j, k in enumerate(texts):
-        got = _text_codes(columns[k], m)
-        if got is None:
-            return None
-        codes[j] = got[0] + len(words)
-        words.extend(got[1])
-    if any(_NEEDS_QUOTES.intersection(w.decode()) for w in words):
-        return None
-    text = np.frombuffer(b"".join(words), dtype=np.uint8)
-    text_ends = np.cumsum([len(w) for w in words], dtype=np.int64)
-    block = np.empty((len(floats), m), dtype=np.float64)  # a column a row: plain copies
-    for j, k in enumerate(floats):
-        v = np.asarray(columns[k])
-        if v.shape != (m,):
-            return None  # pyarrow names what is wrong (no broadcasting here)
-        block[j] = v
-    it = iter(range(len(floats)))
-    kinds = np.array([-(texts.index(k) + 1) if t else next(it)
-                      for k, t in zip(names, strings, strict=True)], dtype=np.int64)
-    width = block_width(len(floats), text_ends, len(texts))
-    if buffers is None:
-        buffers = [None, None]
-    for i in (0, 1):  # one buffer per half, grown as needed
-        if buffers[i] is None or buffers[i].size < m * width:
-            buffers[i] = np.empty(m * width, dtype=np.uint8)
-
-    def rows(a: int, b: int, i: int):
-        return format_block(block[:, a:b], kinds, codes[:, a:b], text, text_ends,
-                            buffers[i])
-
-    if pool is None or m < 2:
-        return [rows(0, m, 0)]
-    h = m // 2
-    return list(pool.map(rows, (0, h), (h, m), (0, 1)))
-
-
 def _have_pyarrow() -> bool:
     try:
         import pyarrow.csv  # noqa: F401
@@ -422,13 +336,16 @@ class TableWriter:
         self._w.write_table(table, row_group_size=table.num_rows)
 
     def _csv_bytes(self, columns, m: int):
-        """The CSV text of a block by :func:`csv_block_bytes`, each half of the block
+        """The CSV text of a block by :func:`~footqp.sweep._float_text.csv_block_bytes`,
+        each half of the block
         formatted in its own thread; ``None``: pyarrow writes the block."""
+        from ._float_text import csv_block_bytes
+
         return csv_block_bytes(columns, self.names, self._strings, m, self._format_pool(),
                                self._buffers)
 
     def _csv_text(self, batch):
-        """The CSV text of a block, by pyarrow's CSV writer (a block :func:`csv_block_bytes`
+        """The CSV text of a block, by pyarrow's CSV writer (a block the compiled formatter
         leaves to pyarrow).
 
         The writer formats a float column with ``cast(float64 -> string)`` (the shortest
