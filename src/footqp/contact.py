@@ -185,7 +185,13 @@ def solve(
         wall = time.perf_counter() - t0
         # (polished: the warm start's compiled rule checks x finite)
         active = None
-        if result.success and result.x is not None:
+        # polished, a backend's "inaccurate" point (it converged, to less than its own
+        # tolerance) is still a warm start: the exact iteration from its active set and
+        # the certificate decide (OSQP stops "solved inaccurate" on a quarter of the
+        # population set at default accuracy; the polished answers are exact).  A point
+        # stopped by an iteration limit is the backend's failure.
+        usable = result.success or (polish and result.status == "inaccurate")
+        if usable and result.x is not None:
             if polish:
                 active = _detected(qp, result)
             elif np.all(np.isfinite(result.x)):
