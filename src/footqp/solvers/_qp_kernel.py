@@ -21,6 +21,8 @@ except ImportError as exc:  # pragma: no cover - numba is a core dependency
     ) from exc
 import numpy as np
 
+from ._certificate_kernel import _shifted_cholesky
+
 __all__ = ["ENERGY_EXPONENT", "MAX_N", "clarabel_data", "convexity", "energy_scale",
            "ruiz_hessian", "ruiz_layout", "unscale"]
 
@@ -255,22 +257,8 @@ def convexity(P):  # pragma: no cover
             asym = max(asym, abs(P[i, j] - P[j, i]))
     if not scale > 0.0:
         return scale, asym, True
-    shift = 1e-12 * scale
-    L = np.empty((n, n))
-    for j in range(n):
-        d = P[j, j] + shift
-        for p in range(j):
-            d -= L[j, p] * L[j, p]
-        if not d > 0.0:
-            return scale, asym, False
-        d = np.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            s = P[i, j]
-            for p in range(j):
-                s -= L[i, p] * L[j, p]
-            L[i, j] = s / d
-    return scale, asym, True
+    L = P.copy()  # the determinacy rule's Cholesky, on P's lower triangle
+    return scale, asym, _shifted_cholesky(L, n, -1e-12 * scale)
 
 
 @numba.njit(cache=True)
