@@ -25,7 +25,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from .writers import _MAX_DISTINCT, _NEEDS_QUOTES
+from .writers import _NEEDS_QUOTES, text_codes
 
 __all__ = ["MAX_FLOAT_CHARS", "block_width", "csv_block_bytes", "format_block", "format_floats"]
 
@@ -387,29 +387,11 @@ def format_floats(values: np.ndarray) -> list[bytes]:
 
 def _text_codes(values, m: int):
     """A text column as (codes, its distinct values' UTF-8 bytes), or ``None`` when it is
-    not a few distinct ``str`` (as :func:`string_array` tells them)."""
+    not ``m`` long or not a few distinct ``str`` (:func:`~footqp.sweep.writers.text_codes`)."""
     v = np.asarray(values, dtype=object).reshape(-1)
     if v.size != m:
         return None
-    codes = np.zeros(m, dtype=np.int64)
-    if m == 0:
-        return codes, []
-    if type(v[0]) is str and bool(np.all(v == v[0])):
-        return codes, [v[0].encode()]
-    distinct: list[bytes] = []
-    left = np.ones(m, dtype=bool)
-    start = 0
-    while start < m:
-        x = v[start]
-        if type(x) is not str or len(distinct) == _MAX_DISTINCT:
-            return None
-        same = v == x
-        codes[same] = len(distinct)
-        distinct.append(x.encode())
-        left &= ~same
-        nxt = np.flatnonzero(left[start:])
-        start = start + int(nxt[0]) if nxt.size else m
-    return codes, distinct
+    return text_codes(v)
 
 
 def csv_block_bytes(columns: Mapping[str, np.ndarray], names: Sequence[str],

@@ -139,30 +139,47 @@ def _int_array(pa, values):
 _MAX_DISTINCT = 16
 
 
-def string_array(pa, values):
-    """A string Arrow array of a column of few distinct ``str`` values (codes -> bytes).
+def text_codes(values: np.ndarray):
+    """``(codes, distinct values' UTF-8 bytes)`` of an object column of at most
+    ``_MAX_DISTINCT`` distinct ``str`` values, or ``None`` (many values, not ``str``).
 
     One ``==`` pass per distinct value (the categoricals and ``status`` have two or
-    three); anything else (many values, not ``str``) goes through a list.
+    three).  Shared by the Arrow text arrays (:func:`string_array`) and the compiled
+    CSV formatter (:mod:`footqp.sweep._float_text`), so both read a column alike.
     """
-    v = np.asarray(values, dtype=object)
+    v = np.asarray(values, dtype=object).reshape(-1)
     n = v.size
-    if n and type(v[0]) is str and len(v[0]) * n < 2**31 and bool(np.all(v == v[0])):
-        return _repeated(pa, v[0].encode(), n)  # one value (a constant column)
-    codes = np.zeros(n, dtype=np.intp)
+    codes = np.zeros(n, dtype=np.int64)
+    if n and type(v[0]) is str and bool(np.all(v == v[0])):
+        return codes, [v[0].encode()]
     distinct: list[bytes] = []
     left = np.ones(n, dtype=bool)
     start = 0
     while start < n:
         x = v[start]
         if type(x) is not str or len(distinct) == _MAX_DISTINCT:
-            return _listed(pa, v.tolist())
+            return None
         same = v == x
         codes[same] = len(distinct)
         distinct.append(x.encode())
         left &= ~same
         nxt = np.flatnonzero(left[start:])
         start = start + int(nxt[0]) if nxt.size else n
+    return codes, distinct
+
+
+def string_array(pa, values):
+    """A string Arrow array of a column of few distinct ``str`` values (codes -> bytes,
+    :func:`text_codes`); anything else (many values, not ``str``) goes through a list.
+    """
+    v = np.asarray(values, dtype=object)
+    n = v.size
+    if n and type(v[0]) is str and len(v[0]) * n < 2**31 and bool(np.all(v == v[0])):
+        return _repeated(pa, v[0].encode(), n)  # one value (a constant column)
+    got = text_codes(v)
+    if got is None:
+        return _listed(pa, v.tolist())
+    codes, distinct = got
     lengths = np.array([len(b) for b in distinct] or [0], dtype=np.int64)
     row_len = lengths[codes]
     offsets = np.zeros(n + 1, dtype=np.int64)
