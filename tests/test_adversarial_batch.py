@@ -159,7 +159,17 @@ for me, mi in ((0, 0), (0, 1), (1, 0), (1, 1), (2, 0)):
     res, bad = solve_family(U, B, D, alpha, p, Z, 1e-10, q, A, b.T, G, h)
     out[f"family{me}{mi}"] = res.x.tolist()
 params = footqp.load_parameters()
+sys.path.insert(0, sys.argv[2])
+from test_adversarial_batch import _pure_case
 for N, mode, chunk in json.loads(sys.argv[1]):
+    s = footqp.solve_many(params, chunk_size=chunk, **_pure_case(N, mode))
+    out[f"{N}-{mode}-{chunk}"] = [s.R.tolist(), s.T.tolist(), s.residual.tolist()]
+print(json.dumps(out))
+"""
+
+def _pure_case(N: int, mode: str) -> dict:
+    """The ``solve_many`` inputs of one case of :data:`_PURE_CASES` (seeded by ``N``),
+    built alike in the child process and here."""
     r = np.random.default_rng(N)
     kw = dict(beta_deg=r.uniform(-40, 40, N), alpha_deg=r.uniform(0.1, 50, N))
     if mode == "moment":
@@ -170,10 +180,8 @@ for N, mode, chunk in json.loads(sys.argv[1]):
         kw["heel_load"] = r.uniform(0, 0.9, N)
     if mode == "shared":
         kw["alpha_deg"] = 7.0
-    s = footqp.solve_many(params, chunk_size=chunk, **kw)
-    out[f"{N}-{mode}-{chunk}"] = [s.R.tolist(), s.T.tolist(), s.residual.tolist()]
-print(json.dumps(out))
-"""
+    return kw
+
 
 _PURE_CASES = [[1, "heel_load", 1], [9, "heel_load", 8], [LANES + 1, "moment", LANES],
                [5, "heel_up", 4], [3, "shared", 2], [3, "moment", 3]]
@@ -191,22 +199,13 @@ def test_kernels_index_in_bounds_run_as_python():
     import sys
 
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    run = subprocess.run([sys.executable, "-c", _PURE, json.dumps(_PURE_CASES)], env=env,
+    here = os.path.dirname(os.path.abspath(__file__))
+    run = subprocess.run([sys.executable, "-c", _PURE, json.dumps(_PURE_CASES), here], env=env,
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-2000:]
     pure = json.loads(run.stdout)
     for N, mode, chunk in _PURE_CASES:
-        r = np.random.default_rng(N)
-        kw = dict(beta_deg=r.uniform(-40, 40, N), alpha_deg=r.uniform(0.1, 50, N))
-        if mode == "moment":
-            kw["moment"] = r.uniform(0.2, 0.4, N)
-        elif mode == "heel_up":
-            kw["heel_height_cm"] = r.uniform(0, 10, N)
-        else:
-            kw["heel_load"] = r.uniform(0, 0.9, N)
-        if mode == "shared":
-            kw["alpha_deg"] = 7.0
-        s = footqp.solve_many(PARAMS, chunk_size=chunk, **kw)
+        s = footqp.solve_many(PARAMS, chunk_size=chunk, **_pure_case(N, mode))
         R, T, res = pure[f"{N}-{mode}-{chunk}"]
         np.testing.assert_allclose(s.R, R, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(s.T, T, rtol=1e-12, atol=1e-14)
