@@ -107,6 +107,11 @@ def test_ctrl_c_to_the_process_group_with_workers(tmp_path):
         tmps = [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
         # the parts the workers finished are kept, in order: wait for two
         if tmps and len([p for p in tmps[0].iterdir() if p.suffix == ".parquet"]) >= 2:
+            # a part on disk counts once its task's result has reached the client (the
+            # client keeps only the parts it was told of): give the result time to arrive
+            # (on a loaded 2-core machine the signal could beat it, and the run then
+            # rightly kept nothing)
+            time.sleep(1.0)
             break
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)  # what the terminal does

@@ -65,5 +65,5 @@ class SweepInterrupted(KeyboardInterrupt):
         elif self.rows:
             kept = f"{self.rows} rows were written to stdout"
         else:
-            kept = "no rows were solved; no output written"
+            kept = "no block was finished; no output written"
         return f"interrupted by {name}: {kept}"
