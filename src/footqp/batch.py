@@ -132,8 +132,9 @@ class BatchSolution:
         out["M"] = self.M
         out["R0"] = self.R0
         for name in ("gap", "slack"):
+            scaled = getattr(self, name) * length_cm  # one product, five column views
             for j in range(N_RAYS):
-                out[f"{name}{j + 1}_cm"] = getattr(self, name)[:, j] * length_cm
+                out[f"{name}{j + 1}_cm"] = scaled[:, j]
         moment_given = ~np.isnan(self.heel_gap)
         out["floor_height_cm"] = np.where(moment_given, np.nan, self.floor * length_cm)
         out["floor_rotation_rad"] = np.where(moment_given, self.floor, np.nan)
@@ -382,7 +383,11 @@ def _iter_chunks(
     )
     offsets = None
     if floor_offset_cm is not None:
-        offsets = np.broadcast_to(_numbers("floor_offset_cm", floor_offset_cm), (n, N_RAYS))
+        offsets = _numbers("floor_offset_cm", floor_offset_cm)
+        # one (5,) row of supports for the whole batch stays one row: it is checked once
+        # and broadcast by floor_offsets (a sweep's default, no supports, is this case)
+        if offsets.ndim != 1:
+            offsets = np.broadcast_to(offsets, (n, N_RAYS))
     names = params.joint_names
     if joint_alpha_deg is not None:
         ja = _numbers("joint_alpha_deg", joint_alpha_deg)
@@ -465,14 +470,24 @@ def _iter_chunks(
         else:
             r0 = np.zeros(m)
 
-        # heel down on every row (a fixed foot's batch): theta = arcsin(0) = 0 exactly
-        theta = ray_angles(params, h) if h.any() else flat[:m]
+        # heel down on every row (a fixed foot's batch): theta = arcsin(0) = 0 exactly;
+        # one heel height for the chunk (a grid's slow axis): one row's angles, repeated
+        h_one = h.min() == h.max()
+        if not h.any():
+            theta = flat[:m]
+        elif h_one:
+            theta = np.repeat(ray_angles(params, h[:1]), m, axis=0)
+        else:
+            theta = ray_angles(params, h)
         cos_theta = None
         support = None
         if offsets is not None:
-            support = np.asarray(offsets[sl], float)
+            # (5,): the same supports on every row, checked as one row
+            support = np.asarray(offsets[sl] if offsets.ndim == 2 else offsets[None], float)
+            rows_s = support.shape[0]
             bad = ~np.isfinite(support).all(axis=1)
-            first_bad = support[np.arange(m), np.argmax(~np.isfinite(support), axis=1)]
+            first_bad = support[np.arange(rows_s),
+                                np.argmax(~np.isfinite(support), axis=1)]
             _check_rows("floor_offset_cm", bad, first_bad, "must be finite", start)
             low = support.min(axis=1)
             _check_rows("floor_offset_cm", low < 0, low,
@@ -482,6 +497,8 @@ def _iter_chunks(
                         "plane (see LoadCase.floor_offset_cm); give the heights above the "
                         "lowest support (its value 0)", start)
             check_supports(params, support, first_row=start)
+            if rows_s != m:
+                support = support[0]  # broadcast over the rows by floor_offsets
         q = contact_linear(floor_offsets(params, beta, support), theta, k, v)
         ones = np.concatenate([np.ones(N_RAYS), np.zeros(N_RAYS)])
         if mode_moment:
@@ -505,7 +522,7 @@ def _iter_chunks(
         # Rows that share heel height and alpha share the Hessian: solve each such
         # foot with cached KKT inverses (grids repeat a foot over many betas).
         limit = max(1, m // 32)
-        if h.min() == h.max() and (a == a[0]).all():  # one foot: no sorting needed
+        if h_one and (a == a[0]).all():  # one foot: no sorting needed
             few, first, which = True, np.array([0]), np.zeros(m, np.intp)
             feet = np.column_stack([h[:1], a[:1].reshape(1, -1)])
         else:
@@ -568,6 +585,8 @@ def _iter_chunks(
                 arms = x0
             elif cos_theta is not None:  # moment_arms(params, theta), its cosines reused
                 arms = terms.head_x * cos_theta - terms.talus_y * np.sin(theta)
+            elif h_one:  # one heel height: one row's arms, repeated
+                arms = np.repeat(moment_arms(params, theta[:1]), m, axis=0)
             else:
                 arms = moment_arms(params, theta)
             if arms.ndim == 1:  # one set of arms for the chunk (heel down)
@@ -585,10 +604,11 @@ def _iter_chunks(
                             else hessian(first[g:g + 1])[0] for g, f in enumerate(feet)]
                 hess = per_foot[0] if len(feet) == 1 else np.stack(per_foot)[which.reshape(-1)]
             alpha_rad = np.deg2rad(a if a.ndim == 2 else np.repeat(a[:, None], len(names), 1))
+            per_row = None if support is None else np.broadcast_to(support, (m, N_RAYS))
             rows = batch_rows(
                 params, kinematics=kinematics, metatarsals=metatarsals,
                 metatarsal_model=metatarsal_model, n_points=n_points, heel_height_cm=h,
-                beta_deg=beta, alpha_rad=alpha_rad, support_cm=support, moment_mode=mode_moment,
+                beta_deg=beta, alpha_rad=alpha_rad, support_cm=per_row, moment_mode=mode_moment,
                 r0=r0, theta=theta, xR=xR, res=res, P=hess, A=A, G=G, h=hh, R0=R0,
                 shared=shared_cache.get(feet[0].tobytes()) if few and len(feet) == 1 else None,
             )

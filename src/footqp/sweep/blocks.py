@@ -33,6 +33,7 @@ from .columns import (
     FLOOR_OFFSET_COLUMNS,
     INPUT_COLUMNS,
     input_order,
+    one_value,
 )
 from .specs import GridTable
 from .tables import check_alpha_given, check_names
@@ -111,13 +112,6 @@ class Source:
             "alpha_" + j for j in params.joint_names if "alpha_" + j in names
         )
         self.names = input_order([*INPUT_COLUMNS, *names])
-        # the default columns of a block of m rows: built once, read-only, shared
-        self._defaults: dict[tuple[str, int], np.ndarray] = {}
-
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        state["_defaults"] = {}  # a cache: rebuilt where the source is used (a worker)
-        return state
 
     def where(self, index: int) -> str:
         """``"data row 3"`` (or ``"data row 3 (line 4)"`` for a CSV table), 0-based ``index``."""
@@ -127,6 +121,9 @@ class Source:
         return text
 
     def block(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """Rows ``start..stop-1``: every input column, read-only; a column known to hold
+        one value over them (a default, a grid axis slower than the block, a scalar) is
+        that value broadcast (stride 0, :func:`constant`)."""
         m = stop - start
         got = self._grid.block(start, stop) if self._grid is not None else {
             k: v[start:stop] for k, v in self._cols.items()
@@ -137,14 +134,8 @@ class Source:
             if k in got:
                 out[k] = np.asarray(got[k], dtype=dtype)
                 continue
-            col = self._defaults.get((k, m))
-            if col is None:
-                if len(self._defaults) > 64:
-                    self._defaults.clear()
-                col = np.full(m, DEFAULTS[k], dtype=dtype)
-                col.flags.writeable = False
-                self._defaults[(k, m)] = col
-            out[k] = col
+            # a column not given: its default, broadcast (stride 0 says "one value")
+            out[k] = np.broadcast_to(np.array(DEFAULTS[k], dtype=dtype), (m,))
         return out
 
 
@@ -225,7 +216,7 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
     for k, allowed in CATEGORICAL_COLUMNS.items():
         v = block[k][:limit]
         first = v[0] if limit else None
-        if type(first) is str and first in allowed and bool(np.all(v == first)):
+        if type(first) is str and first in allowed and (one_value(v) or bool(np.all(v == first))):
             # one value in the whole block (the usual case): one pass, not one per value
             codes = codes * len(allowed) + allowed.index(first)
             continue
@@ -243,7 +234,12 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
         i = int(np.argmax(both))
         errors.append(_record("LoadCaseError", i, "moment", mv[i],
                               "give either heel_load or moment, not both"))
-    offsets = np.column_stack([block[k][:limit] for k in FLOOR_OFFSET_COLUMNS])
+    if all(one_value(block[k]) for k in FLOOR_OFFSET_COLUMNS):
+        # one support height per head for the whole block (the default, no supports):
+        # one (5,) row, checked once by iter_solve_many and broadcast there
+        offsets = np.array([block[k][0] if limit else 0.0 for k in FLOOR_OFFSET_COLUMNS])
+    else:
+        offsets = np.column_stack([block[k][:limit] for k in FLOOR_OFFSET_COLUMNS])
     mode = np.where(~np.isnan(mv), 2, np.where(~np.isnan(r0), 1, 0))
     a = block["alpha_deg"][:limit]
     per_joint = np.ones(limit, bool) if joint_columns else np.isnan(a)
@@ -283,7 +279,7 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
         kw = {k: block[k][i0] for k in CATEGORICAL_COLUMNS}
         kw["heel_height_cm"] = rows(block["heel_height_cm"])
         kw["beta_deg"] = rows(block["beta_deg"])
-        kw["floor_offset_cm"] = rows(offsets)
+        kw["floor_offset_cm"] = offsets if offsets.ndim == 1 else rows(offsets)
         m = _MODES[int(mode[i0])]
         if m != "neither":
             kw[m] = rows(block[m])
@@ -305,10 +301,10 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
         for k, v in sol.columns(scale).items():
             dtype = object if k == "status" else float
             if k == "status":  # two shared str objects, not one new str per row
-                u = np.asarray(v)
-                fb = u != _STATUS[0]
-                if np.all(u[fb] == _STATUS[1]):
-                    v = _STATUS[fb.astype(np.intp)]
+                fb = np.asarray(sol.fallback)
+                # no row needed the fallback (the usual block): "solved" broadcast
+                v = (_STATUS[fb.astype(np.intp)] if fb.any()
+                     else np.broadcast_to(_STATUS[:1], fb.shape))
             if whole:  # the solution's own arrays (this call's, never reused): no copy
                 out[k] = np.asarray(v, dtype=dtype)
                 continue

@@ -14,6 +14,8 @@ import math
 import re
 from typing import Any
 
+import numpy as np
+
 from ..loadcase import KINEMATICS, METATARSAL_MODELS, METATARSALS
 from ..parameters import N_RAYS
 
@@ -27,6 +29,7 @@ __all__ = [
     "UNITS",
     "input_order",
     "is_joint_column",
+    "one_value",
     "result_columns",
     "unit_of",
 ]
@@ -121,3 +124,10 @@ def input_order(names) -> tuple[str, ...]:
     order = ("heel_height_cm", "beta_deg", "alpha_deg", *joints, "heel_load", "moment",
              *FLOOR_OFFSET_COLUMNS, *CATEGORICAL_COLUMNS)
     return tuple(k for k in order if k in names)
+
+
+def one_value(a: np.ndarray) -> bool:
+    """The column holds one value, known without reading it: at most one row, or a value
+    broadcast over the rows (stride 0, as :meth:`footqp.sweep.blocks.Source.block` gives
+    defaults, scalars and grid axes slower than the block)."""
+    return a.size <= 1 or (a.ndim == 1 and a.strides[0] == 0)

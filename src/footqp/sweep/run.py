@@ -425,6 +425,8 @@ def run_sweep(
                     pipe.close()
                 except BaseException as failed:  # a write failed: that is the error to report
                     exc = failed
+            if writer is not None and not isinstance(exc, KeyboardInterrupt):
+                exc = _write_error(writer, exc)  # e.g. the footer or fsync of commit failed
             if done["written"] is not None and isinstance(exc, KeyboardInterrupt):
                 # the signal came as the finished output was renamed into place: keep it
                 raise SweepInterrupted(getattr(exc, "signum", signal.SIGINT), writer.rows,
@@ -432,10 +434,17 @@ def run_sweep(
             _close(client, cluster)  # no task writes a part after this
             client = cluster = None
             partial = None
+            lost = False
             if writer is not None:
-                partial = (writer.abort(done["keep"] if isinstance(exc, FootqpError)
-                                        else done["blocks"]) if dataset else writer.abort())
-            rows = writer.rows if writer is not None else 0
+                try:
+                    partial = (writer.abort(done["keep"] if isinstance(exc, FootqpError)
+                                            else done["blocks"]) if dataset else writer.abort())
+                except Exception:
+                    # the rows could not be finished as a file (the disk that refused a
+                    # block refuses the Parquet footer too): nothing is kept; the error
+                    # to report is the first one
+                    lost = True
+            rows = 0 if lost else (writer.rows if writer is not None else 0)
             if dataset and partial is None:
                 rows = 0
             if isinstance(exc, KeyboardInterrupt):
@@ -467,6 +476,17 @@ def run_sweep(
         elapsed_s=time.perf_counter() - t0, groups=groups, fallback=stats["fallback"],
         max_kkt_residual=stats["residual"], workers=n_workers, plot=plot_path,
     )
+
+
+def _write_error(writer, exc: BaseException) -> BaseException:
+    """A failed write or close of the output as a :class:`SweepError` naming it."""
+    if isinstance(exc, FootqpError):
+        return exc
+    if isinstance(exc, (OSError, MemoryError)) or type(exc).__module__.startswith("pyarrow"):
+        what = getattr(writer, "target", None) or getattr(writer, "folder", None)
+        where = "stdout" if what is None else repr(os.fspath(what))
+        return SweepError(f"cannot write {where}: {str(exc) or type(exc).__name__}")
+    return exc
 
 
 def _close(client, cluster) -> None:

@@ -158,16 +158,30 @@ class GridTable(Mapping):
         return {k: len(v) for k, v in self._axes}
 
     def block(self, start: int, stop: int) -> dict[str, np.ndarray]:
-        """Rows ``start..stop-1`` as columns."""
-        idx = np.arange(start, stop, dtype=np.int64)
-        cols = {k: v[(idx // s) % len(v)] for (k, v), s in zip(self._axes, self._strides,
-                                                                strict=True)}
+        """Rows ``start..stop-1`` as columns (read-only).
+
+        A column that holds one value over these rows (an axis slower than the block, a
+        one-value axis) is that value broadcast (stride 0): no memory per row, and a
+        reader can tell it is constant from its strides (the sweep checks it once).
+        """
+        m = max(0, stop - start)
+        idx = None
+        cols = {}
+        for (k, v), s in zip(self._axes, self._strides, strict=True):
+            if m and (len(v) == 1 or start // s == (stop - 1) // s):
+                cols[k] = np.broadcast_to(v[(start // s) % len(v)], (m,))
+                continue
+            if idx is None:
+                idx = np.arange(start, stop, dtype=np.int64)
+            col = v[(idx // s) % len(v)]
+            col.flags.writeable = False
+            cols[k] = col
         return {k: cols[k] for k in self._order}
 
     def __getitem__(self, key: str) -> np.ndarray:
         if key not in self._order:
             raise KeyError(key)
-        return self.block(0, self.n_rows)[key]
+        return np.array(self.block(0, self.n_rows)[key])  # its own (writable) copy
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._order)

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .._atomic import AtomicFile, resolve_output
-from .columns import CATEGORICAL_COLUMNS, unit_of
+from .columns import CATEGORICAL_COLUMNS, one_value, unit_of
 from .errors import SweepError
 from .tables import PARQUET_HINT
 
@@ -150,7 +150,7 @@ def text_codes(values: np.ndarray):
     v = np.asarray(values, dtype=object).reshape(-1)
     n = v.size
     codes = np.zeros(n, dtype=np.int64)
-    if n and type(v[0]) is str and bool(np.all(v == v[0])):
+    if n and type(v[0]) is str and (one_value(v) or bool(np.all(v == v[0]))):
         return codes, [v[0].encode()]
     distinct: list[bytes] = []
     left = np.ones(n, dtype=bool)
@@ -174,7 +174,8 @@ def string_array(pa, values):
     """
     v = np.asarray(values, dtype=object)
     n = v.size
-    if n and type(v[0]) is str and len(v[0]) * n < 2**31 and bool(np.all(v == v[0])):
+    if (n and type(v[0]) is str and len(v[0]) * n < 2**31
+            and (one_value(v) or bool(np.all(v == v[0])))):
         return _repeated(pa, v[0].encode(), n)  # one value (a constant column)
     got = text_codes(v)
     if got is None:
@@ -245,11 +246,15 @@ class TableWriter:
             check_target(out)
         self._file: AtomicFile | None = None
         self._fh = None
+        self._native = None  # Parquet: pyarrow's own handle on the temporary file
         self._w = None
         self._arrow_csv = False
         self._pool = None
         self._buffers: list = [None, None]  # CSV: the formatter's byte buffers, reused
         self._pending: list = []  # Parquet: record batches of the row group being gathered
+        # Parquet: a row group failed to write; pyarrow's writer then closes without a
+        # footer, so the file is not kept (a partial must be a file that reads back)
+        self._broken = False
         self._pending_rows = 0
         self._done = False
         self._strings = [k in _STRINGS for k in self.names]
@@ -265,10 +270,18 @@ class TableWriter:
             self.schema = self._schema(pa, metadata)
             self._fh = self._open()
             try:
-                self._w = pq.ParquetWriter(self._fh, self.schema, **parquet_options(self.names))
-            except BaseException:
+                # a regular temporary file is written by pyarrow itself (its own handle on
+                # it): a Python file object made every page write take the GIL back from
+                # the solving thread (0.2-0.4 s per 10^6 rows here); a device or FIFO
+                # target is written through the file object opened on it
+                self._native = (pa.OSFile(os.fspath(self.tmp), mode="w")
+                                if self.tmp is not None else None)
+                self._w = pq.ParquetWriter(self._native or self._fh, self.schema,
+                                           **parquet_options(self.names))
+            except BaseException as exc:
+                self._close_native()
                 self._discard()
-                raise
+                raise self._io_error(exc) from exc
             return
         engine = csv_engine or ("pyarrow" if _have_pyarrow() else "stdlib")
         if engine not in ("pyarrow", "stdlib"):
@@ -281,7 +294,11 @@ class TableWriter:
             self._fh = self._open()
             self._sink = self._fh
         # the header by hand: unquoted on every pyarrow version, the same for both engines
-        self._sink.write((",".join(self.names) + "\n").encode())
+        try:
+            self._sink.write((",".join(self.names) + "\n").encode())
+        except BaseException as exc:
+            self._discard()
+            raise self._io_error(exc) from exc
         if engine == "pyarrow":
             import pyarrow as pa
             import pyarrow.compute as pc
@@ -292,6 +309,15 @@ class TableWriter:
             self._text_schema = pa.schema([pa.field(k, pa.string()) for k in self.names])
             self._csv_options = pcsv.WriteOptions(include_header=False, quoting_style="none")
             self._arrow_csv = True  # a block is formatted in memory, then written at once
+
+    def _io_error(self, exc: BaseException) -> BaseException:
+        """An OS or Arrow error writing the output as a :class:`SweepError` naming it
+        (anything else as it is)."""
+        if isinstance(exc, (OSError, MemoryError)) or type(exc).__module__.startswith(
+                "pyarrow"):
+            where = "stdout" if self.target is None else repr(os.fspath(self.target))
+            return SweepError(f"cannot write {where}: {str(exc) or type(exc).__name__}")
+        return exc
 
     def _format_pool(self):
         """Two threads that format CSV rows (``pyarrow.compute.cast`` frees the GIL)."""
@@ -340,9 +366,22 @@ class TableWriter:
             if parts is None:  # a text column pyarrow must write (many values, not str...)
                 parts = self._csv_text(record_batch(self.schema, columns))
             self._write_all(parts)
+            self._stream_sync()
         elif m:
             self._write_stdlib(columns, m)
         self.rows += m
+
+    def _stream_sync(self) -> None:
+        """Long outputs go to disk as they are written, out of the page cache
+        (:meth:`footqp._atomic.AtomicFile.stream_sync`; the writer thread waits, not
+        the solving)."""
+        if self._file is not None:
+            self._file.stream_sync(None if self._native is None else self._native.tell())
+
+    def _close_native(self) -> None:
+        native, self._native = self._native, None
+        if native is not None and not native.closed:
+            native.close()
 
     def _flush(self) -> None:
         """Write the gathered blocks as one Parquet row group."""
@@ -350,7 +389,12 @@ class TableWriter:
             return
         table = self._pa.Table.from_batches(self._pending, schema=self.schema)
         self._pending, self._pending_rows = [], 0
-        self._w.write_table(table, row_group_size=table.num_rows)
+        try:
+            self._w.write_table(table, row_group_size=table.num_rows)
+        except BaseException:
+            self._broken = True
+            raise
+        self._stream_sync()
 
     def _csv_bytes(self, columns, m: int):
         """The CSV text of a block by :func:`~footqp.sweep._float_text.csv_block_bytes`,
@@ -451,9 +495,17 @@ class TableWriter:
             self._pool.shutdown()
         if self.fmt == "parquet":
             try:
-                self._flush()  # the last row group: every row accepted is in the file
+                if not self._broken:
+                    self._flush()  # the last row group: every row accepted is in the file
             finally:
-                self._w.close()
+                try:
+                    if self._broken:
+                        with contextlib.suppress(Exception):
+                            self._w.close()
+                    else:
+                        self._w.close()
+                finally:
+                    self._close_native()  # then the file object's fsync covers it all
         if self._file is None:
             sys.stdout.flush()
 
@@ -468,6 +520,10 @@ class TableWriter:
         except BaseException:
             self._discard()
             raise
+        if self._broken:  # never publish a table whose row group failed
+            self._discard()
+            raise SweepError(f"cannot write {os.fspath(self.target)!r}: a row group failed "
+                             "to write")
         if self._file is None:
             return None
         self._file.commit()
@@ -486,6 +542,9 @@ class TableWriter:
             self._discard()
             raise
         if self._file is None:
+            return None
+        if self._broken:  # a row group failed: no valid table to keep
+            self._discard()
             return None
         if self._file.device:  # the rows went into it: nothing to keep
             self._file.commit()
