@@ -37,6 +37,7 @@ from bench_sweep import RESULTS_FILE, grid, write_section
 import footqp
 from footqp.batch import solve_many
 from footqp.sweep import grid_table, run_sweep
+from footqp.sweep.dask_ import local_cluster
 
 
 def main(argv=None) -> int:
@@ -50,7 +51,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=RESULTS, help="results folder")
     args = ap.parse_args(argv)
     try:
-        import distributed
+        import distributed  # noqa: F401 - the workers need it: fail here, not in them
         import pyarrow.parquet as pq
     except ImportError as exc:
         raise SystemExit(f"bench_dask needs dask.distributed and pyarrow: pip install "
@@ -64,9 +65,14 @@ def main(argv=None) -> int:
             "alpha_deg": block["alpha_deg"]}
     folder = tempfile.mkdtemp(prefix="footqp-bench-dask-", dir=args.tmp)
     times: dict[str, list[float]] = {}
+    serial_file = os.path.join(folder, "serial.parquet")
     same: dict[int, bool] = {}
 
     def timed(label, fn):
+        # a new output each run: the last one is removed before the clock starts
+        # (replacing an existing file adds the unlink of the old one to the run)
+        if os.path.exists(serial_file) and label == "one Parquet file, serial":
+            os.unlink(serial_file)
         t = time.perf_counter()
         fn()
         times.setdefault(label, []).append(time.perf_counter() - t)
@@ -77,15 +83,15 @@ def main(argv=None) -> int:
             run_sweep(params, g, out=out, progress=False, chunk_size=args.chunk_size, **kw)
         return run
 
-    serial_file = os.path.join(folder, "serial.parquet")
     try:
         solve_many(params, **case)  # warm-up: numba cache, KKT caches
         run_sweep(params, grid_table(beta_deg="0", alpha_deg=10),
                   out=os.path.join(folder, "warm.parquet"))
         sizes = [int(w) for w in args.workers.split(",") if w.strip()]
         for k in sizes:
-            with distributed.LocalCluster(n_workers=k, threads_per_worker=1, processes=True,
-                                          dashboard_address=None) as cluster:
+            # the cluster `run_sweep(workers=k)` starts (footqp.sweep.dask_.local_cluster),
+            # started once here so that the runs time the sweep, not the start-up
+            with local_cluster(k) as cluster:
                 address = cluster.scheduler_address
                 # warm every worker (imports, the numba kernels of heel down and heel up)
                 run_sweep(params, grid(20 * k * 100), out=os.path.join(folder, f"warm{k}/"),

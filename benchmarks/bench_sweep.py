@@ -150,9 +150,15 @@ def main(argv=None) -> int:
             pass
 
     def sweep(fmt, engine=None):
+        # each run writes a new file; the last run's output is removed before the clock
+        # starts (replacing an existing output adds the unlink of the old one to the run:
+        # 23 ms for 115 MB, 65 ms for 348 MB on this disk)
+        out = os.path.join(folder, "out." + fmt)
+
         def run():
-            run_sweep(params, g, out=os.path.join(folder, "out." + fmt), progress=False,
-                      chunk_size=args.chunk_size, csv_engine=engine)
+            run_sweep(params, g, out=out, progress=False, chunk_size=args.chunk_size,
+                      csv_engine=engine)
+        run.before = lambda: os.path.exists(out) and os.unlink(out)
         return run
 
     runs = {"solve_many (whole grid, one call)": solve_all,
@@ -168,6 +174,7 @@ def main(argv=None) -> int:
         times = {k: [] for k in runs}
         for _ in range(args.repeats):  # in alternation: load changes hit every figure
             for k, fn in runs.items():
+                getattr(fn, "before", lambda: None)()
                 t = time.perf_counter()
                 fn()
                 times[k].append(time.perf_counter() - t)

@@ -530,9 +530,18 @@ def test_dask_cluster_gives_the_same_bytes(tmp_path, foot_params):
     bad = _bad(cols, beta_deg=(1234, np.inf))
     with pytest.raises(LoadCaseError, match=r"'beta_deg'.*data row 1235"):
         run_sweep(foot_params, bad, out=tmp_path / "bad-local.csv", chunk_size=256)
-    # one cluster for both runs (starting one costs seconds), reached through --scheduler
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    # one cluster for both runs (starting one costs seconds), reached through --scheduler:
+    # the one run_sweep(workers=2) starts, with its allocator settings in the workers only
+    import os
+
+    from footqp.sweep.dask_ import WORKER_MALLOC_ENV, local_cluster
+
+    before = {k: os.environ.get(k) for k in WORKER_MALLOC_ENV}
+    with local_cluster(2) as cluster, distributed.Client(cluster) as client:
+        got = client.run(lambda: {k: os.environ.get(k) for k in WORKER_MALLOC_ENV})
+        expect = {k: before[k] or v for k, v in WORKER_MALLOC_ENV.items()}  # the env wins
+        assert len(got) == 2 and all(v == expect for v in got.values())
+        assert {k: os.environ.get(k) for k in WORKER_MALLOC_ENV} == before
         address = cluster.scheduler_address
         summary = run_sweep(foot_params, cols, out=tmp_path / "dask.csv", chunk_size=256,
                             scheduler=address)

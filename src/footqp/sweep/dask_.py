@@ -21,8 +21,8 @@ from collections.abc import Callable, Iterable
 from ..errors import FootqpError
 from .errors import SweepError
 
-__all__ = ["CONNECT_TIMEOUT_S", "available_cores", "check_scheduler", "check_workers",
-           "dask_client", "run_distributed"]
+__all__ = ["CONNECT_TIMEOUT_S", "WORKER_MALLOC_ENV", "available_cores", "check_scheduler",
+           "check_workers", "dask_client", "local_cluster", "run_distributed"]
 
 DASK_HINT = 'a distributed sweep needs dask.distributed: pip install "footqp[dask]"'
 #: Seconds to wait for a scheduler before giving up.
@@ -93,27 +93,60 @@ def dask_client(scheduler: str | None, workers: int | None):
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise SweepError(f"cannot reach the Dask scheduler at {scheduler!r} within "
                              f"{CONNECT_TIMEOUT_S:g} s: {first}") from None
-    # Ctrl-C reaches the whole process group: the worker processes inherit SIGINT
-    # ignored (a disposition survives exec), so only this process reacts (one message,
-    # no tracebacks from the workers); the cluster is closed by the caller
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    try:
-        cluster = distributed.LocalCluster(
-            n_workers=int(workers), threads_per_worker=1, processes=True,
-            dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},  # free port
-            # the workers' own log lines (cancelled tasks on an error or Ctrl-C, shutdown)
-            # are not for the user: task errors come back through the futures
-            silence_logs=logging.CRITICAL,
-        )
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, previous)
+    cluster = local_cluster(int(workers))
     try:
         return distributed.Client(cluster), cluster
     except BaseException:
         cluster.close()
         raise
+
+
+#: The workers' allocator (glibc) settings: freed memory stays in the process (up to
+#: 256 MB) and blocks below 32 MB come from its heap, so a task reuses the pages the last
+#: one freed.  Dask's default (``MALLOC_TRIM_THRESHOLD_=65536``, for long-lived workers)
+#: hands every task's arrays back to the system, and on a virtual machine each fresh page
+#: can cost a fault in the host: a 65,536-row part took 0.12 s of CPU that way, 0.07 s
+#: with these (``benchmarks/bench_dask.py``).
+WORKER_MALLOC_ENV = {"MALLOC_TRIM_THRESHOLD_": str(256 << 20),
+                     "MALLOC_MMAP_THRESHOLD_": str(32 << 20)}
+
+
+def local_cluster(workers: int):
+    """The ``LocalCluster`` of a sweep with ``workers=N``: ``N`` single-threaded worker
+    processes, no dashboard, quiet logs, the allocator settings of
+    :data:`WORKER_MALLOC_ENV`, and SIGINT ignored in the workers (Ctrl-C stops the
+    sweep in this process, which closes the cluster).  The caller closes it."""
+    import dask
+
+    distributed = _distributed()
+    # Ctrl-C reaches the whole process group: the worker processes inherit SIGINT
+    # ignored (a disposition survives exec), so only this process reacts (one message,
+    # no tracebacks from the workers); the cluster is closed by the caller
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    # variables set before the worker processes start (glibc reads them at start-up);
+    # an explicit setting in the environment still wins (dask's rule)
+    spawn = {f"distributed.nanny.pre-spawn-environ.{k}": v
+             for k, v in WORKER_MALLOC_ENV.items()}
+    # the nanny writes them into this process's environment too: put it back after
+    saved = {k: os.environ.get(k) for k in WORKER_MALLOC_ENV}
+    try:
+        with dask.config.set(spawn):
+            return distributed.LocalCluster(
+                n_workers=int(workers), threads_per_worker=1, processes=True,
+                dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                # the workers' own log lines (cancelled tasks on an error or Ctrl-C,
+                # shutdown) are not for the user: task errors come back through the futures
+                silence_logs=logging.CRITICAL,
+            )
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        if main:
+            signal.signal(signal.SIGINT, previous)
 
 
 def run_distributed(client, task: Callable, params, items: Iterable, emit: Callable) -> int:
