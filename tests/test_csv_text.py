@@ -213,3 +213,46 @@ def test_text_columns_pyarrow_must_write_go_to_pyarrow():
                                                              dtype=object)},
                                  names, strings, 20, pool)
     assert len(halves) == 2 and b"".join(bytes(memoryview(p)) for p in halves) == text
+
+
+def test_rows_of_short_and_long_cells_are_written_whole():
+    """Each number's leading digits are written 8 bytes at a time, the bytes past its end
+    overwritten by the cells after it: rows mixing one-digit numbers, 17-digit ones,
+    NaN (empty cells) and text, in every order, give pyarrow's CSV bytes exactly, and a
+    buffer reused from a longer block leaves nothing of it behind."""
+    rng = np.random.default_rng(5)
+    n = 4000
+    kinds_of = [
+        lambda: rng.integers(0, 10, n).astype(float),  # one digit
+        lambda: rng.random(n),  # 16-17 digits
+        lambda: np.where(rng.random(n) < 0.5, np.nan, rng.integers(0, 10**9, n) * 1.0),
+        lambda: 10.0 ** rng.uniform(-12, 25, n) * rng.choice([-1, 1], n),
+        lambda: np.full(n, 7.0),
+    ]
+    names = [f"c{j}" for j in range(9)] + ["t"]
+    floats = {f"c{j}": kinds_of[int(rng.integers(0, len(kinds_of)))]() for j in range(9)}
+    floats["c8"] = rng.integers(0, 10, n).astype(float)  # a short number last in the row
+    text = np.array(["ab", "c"], dtype=object)[rng.integers(0, 2, n)]
+    columns = {**floats, "t": text}
+    strings = [False] * 9 + [True]
+    schema = pa.schema([pa.field(k, pa.string() if k == "t" else pa.float64())
+                        for k in names])
+    batch = record_batch(schema, columns)
+    cols = [c if c.type == pa.string() else pc.cast(c, pa.string()) for c in batch.columns]
+    sink = pa.BufferOutputStream()
+    pcsv.write_csv(pa.RecordBatch.from_arrays(cols, names=names), sink, write_options=_OPTIONS)
+    want = sink.getvalue().to_pybytes()
+    buffers = [None, None]
+    longer = {k: (np.full(2 * n, 0.12345678901234567) if k != "t"
+                  else np.array(["ab"] * 2 * n, dtype=object)) for k in names}
+    csv_block_bytes(longer, names, strings, 2 * n, None, buffers)  # fills the buffers
+    for pool in (None, _Pool()):
+        parts = csv_block_bytes(columns, names, strings, n, pool, buffers)
+        assert b"".join(p.tobytes() for p in parts) == want
+
+
+class _Pool:
+    """An executor that runs each call in turn (the halves, in this thread)."""
+
+    def map(self, fn, *iterables):
+        return [fn(*args) for args in zip(*iterables, strict=True)]

@@ -202,6 +202,48 @@ def _shortest(ieee_m, ieee_e):
     return output, e10 + removed
 
 
+@intrinsic
+def _bit_length(typingctx, v):
+    """The number of bits of ``v > 0`` (64 - count of leading zeros)."""
+    sig = types.int64(types.uint64)
+
+    def codegen(context, builder, signature, args):
+        (x,) = args
+        lz = builder.ctlz(x, ir.Constant(ir.IntType(1), 1))
+        return builder.sub(ir.Constant(ir.IntType(64), 64), lz)
+
+    return sig, codegen
+
+
+@njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _digits(v):
+    """The number of decimal digits of ``v > 0`` (1..20): log10 from the bit length
+    (``* 1233 >> 12`` is ``* log10(2)``, exact to 2^64), one comparison to settle it."""
+    t = (_bit_length(v) * 1233) >> 12
+    return t + 1 if v >= _POW10[t] else t
+
+
+@njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _eight(buf, at, w):
+    """The 8 digits of ``w < 10^8`` (with leading zeros) at ``buf[at:at + 8]``."""
+    a = w // np.uint32(10000)
+    b = w - a * np.uint32(10000)
+    a1 = a // np.uint32(100)
+    a2 = np.uint32(2) * (a - a1 * np.uint32(100))
+    b1 = b // np.uint32(100)
+    b2 = np.uint32(2) * (b - b1 * np.uint32(100))
+    a1 = np.uint32(2) * a1
+    b1 = np.uint32(2) * b1
+    buf[at] = _PAIRS[a1]
+    buf[at + 1] = _PAIRS[a1 + np.uint32(1)]
+    buf[at + 2] = _PAIRS[a2]
+    buf[at + 3] = _PAIRS[a2 + np.uint32(1)]
+    buf[at + 4] = _PAIRS[b1]
+    buf[at + 5] = _PAIRS[b1 + np.uint32(1)]
+    buf[at + 6] = _PAIRS[b2]
+    buf[at + 7] = _PAIRS[b2 + np.uint32(1)]
+
+
 @njit(nogil=True, cache=True, error_model="numpy")
 def _format_block(bits, kinds, codes, text, text_ends, buf):
     """The rows' CSV text into ``buf``; returns its length.  One function with no array
@@ -211,9 +253,9 @@ def _format_block(bits, kinds, codes, text, text_ends, buf):
     u0 = np.uint64(0)
     u1 = np.uint64(1)
     ten = np.uint64(10)
-    hundred = np.uint64(100)
     frac_mask = np.uint64((1 << 52) - 1)
     pos = 0
+    scratch = np.zeros(16, dtype=np.uint8)
     for r in range(n_rows):
         for c in range(n_cols):
             if c:
@@ -264,9 +306,7 @@ def _format_block(bits, kinds, codes, text, text_ends, buf):
                     break
                 out = q
                 exp += 1
-            n = 1
-            while n < 20 and out >= _POW10[n]:
-                n += 1
+            n = _digits(out)
             point = exp + n  # the value is 0.<digits> x 10^point
             e10 = point - 1
             plain = -6 <= e10 < 10
@@ -283,17 +323,28 @@ def _format_block(bits, kinds, codes, text, text_ends, buf):
                 d0 = pos
             else:
                 d0 = pos + 1
+            # the digits in groups of 8 from the right (fixed-size, no loop on the count);
+            # the leading group (1..8 digits) is written as 8 into a scratch row and its
+            # last k copied as 8 bytes: the bytes past it are overwritten by what follows
             v = out
             k = n
-            while k >= 2:  # two digits per division
-                q = v // hundred
-                d = 2 * (v - q * hundred)
-                buf[d0 + k - 2] = _PAIRS[d]
-                buf[d0 + k - 1] = _PAIRS[d + 1]
-                v = q
-                k -= 2
-            if k:
-                buf[d0] = np.uint8(np.uint64(48) + v)
+            e8 = np.uint64(100000000)
+            if k > 16:
+                hi = v // e8
+                _eight(buf, d0 + k - 8, np.uint32(v - hi * e8))
+                v = hi
+                k -= 8
+            if k > 8:
+                hi = v // e8
+                lo = np.uint32(v - hi * e8)
+                _eight(scratch, 0, np.uint32(hi))
+                for b in range(8):
+                    buf[d0 + b] = scratch[8 - (k - 8) + b]
+                _eight(buf, d0 + k - 8, lo)
+            else:
+                _eight(scratch, 0, np.uint32(v))
+                for b in range(8):
+                    buf[d0 + b] = scratch[8 - k + b]
             if plain:
                 if point <= 0:
                     pos = d0 + n
@@ -356,7 +407,8 @@ def format_block(floats: np.ndarray, kinds: np.ndarray, codes: np.ndarray,
     text, text_ends
         The distinct texts' UTF-8 bytes, one after the other, and where each ends.
     out
-        A byte buffer to write into, at least ``rows * block_width(...)`` long
+        A byte buffer to write into, at least ``rows * block_width(...) + 16`` long (the
+        last number may write up to 8 bytes past its end before they are overwritten)
         (default: a new one).
 
     Returns
@@ -365,7 +417,7 @@ def format_block(floats: np.ndarray, kinds: np.ndarray, codes: np.ndarray,
         The text: a view of the buffer's start.
     """
     n_rows = floats.shape[1] if floats.shape[0] else codes.shape[1]
-    need = n_rows * block_width(floats.shape[0], text_ends, codes.shape[0])
+    need = n_rows * block_width(floats.shape[0], text_ends, codes.shape[0]) + 16
     if out is None or out.size < need:
         out = np.empty(need, dtype=np.uint8)
     bits = floats.view(np.uint64) if floats.dtype == np.float64 else \
@@ -438,8 +490,8 @@ def csv_block_bytes(columns: Mapping[str, np.ndarray], names: Sequence[str],
     if buffers is None:
         buffers = [None, None]
     for i in (0, 1):  # one buffer per half, grown as needed
-        if buffers[i] is None or buffers[i].size < m * width:
-            buffers[i] = np.empty(m * width, dtype=np.uint8)
+        if buffers[i] is None or buffers[i].size < m * width + 16:
+            buffers[i] = np.empty(m * width + 16, dtype=np.uint8)
 
     def rows(a: int, b: int, i: int):
         return format_block(block[:, a:b], kinds, codes[:, a:b], text, text_ends,
