@@ -123,9 +123,17 @@ def _complex_step(rows: _Rows, inp: _Input) -> _Deriv:
         eps = _STEP
         h = h + 1j * eps
         if rows.foot is None:  # the foot's own terms are real: only the rows are stepped
-            v = real_terms(p)["values"]
-            rows.foot = cx.foot_level(v, p, rows.metatarsals, rows.metatarsal_model,
-                                      rows.n_points, units=_units(rows))
+            memo = real_terms(p)
+            key = ("foot", rows.metatarsals, rows.metatarsal_model, int(rows.n_points))
+            rows.foot = memo.get(key)
+            if rows.foot is None:  # once per foot model (an optimiser's iterations reuse it)
+                rows.foot = cx.foot_level(memo["values"], p, rows.metatarsals,
+                                          rows.metatarsal_model, rows.n_points,
+                                          units=_units(rows))
+                for a in rows.foot.values():
+                    if isinstance(a, np.ndarray):
+                        a.setflags(write=False)  # shared by every later Jacobian
+                memo[key] = rows.foot
         F = rows.foot
     else:
         v = cx.numeric_values(p)

@@ -328,9 +328,10 @@ def jacobian(
     solution
         An already certified :class:`~footqp.ContactSolution` of ``params`` and
         ``case`` to differentiate; otherwise :func:`footqp.solve` is called with
-        ``solve_kwargs``.  A solution whose relative KKT residual exceeds
-        :data:`RESOLVED_RESIDUAL` (a loose tolerance, no polish) does not settle the
-        active set the derivative is taken on: it is re-solved exactly
+        ``solve_kwargs`` (default ``solver="active-set"``: the exact method, certified,
+        which a backend's answer is polished onto anyway).  A solution whose relative KKT
+        residual exceeds :data:`RESOLVED_RESIDUAL` (a loose tolerance, no polish) does
+        not settle the active set the derivative is taken on: it is re-solved exactly
         (``solver="active-set"``) and ``Jacobian.solution`` is that answer.
 
     Returns
@@ -368,7 +369,9 @@ def jacobian(
     inputs = _parse(params, case, wrt)
     if solution is None:
         foot = assemble(params, case, n_points=n_points)
-        solution = solve(foot, **solve_kwargs)
+        # the derivative is taken on the exact active set: the exact method finds it
+        # directly (a backend's answer would be polished onto it), in a quarter of the time
+        solution = solve(foot, **{"solver": "active-set", **solve_kwargs})
     else:
         _check_solution_of(solution, params, case, n_points)
     if not solution.residuals.max <= RESOLVED_RESIDUAL:
