@@ -7,6 +7,7 @@ from __future__ import annotations
 import errno
 import os
 
+import numpy as np
 import pytest
 
 from footqp import _atomic
@@ -159,3 +160,124 @@ def test_parquet_disk_full_at_the_start_or_mid_table_is_one_sweep_error_and_no_f
     # never kept as the partial (a partial must read back); the rows are reported lost
     assert list(tmp_path.iterdir()) == []
     assert text.endswith("[no output written]") and info.value.partial is None
+
+
+def test_parquet_and_csv_to_a_folder_whose_name_is_not_utf8(foot_params, tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    folder = os.path.join(os.fsencode(tmp_path), b"runs-\xff")
+    os.mkdir(folder)
+    g = grid_table(beta_deg="-1:1:0.5", alpha_deg=10)
+    for fmt in ("parquet", "csv"):
+        out = os.fsdecode(os.path.join(folder, f"o.{fmt}".encode()))
+        summary = run_sweep(foot_params, g, out=out)
+        assert summary.rows == 5
+        if fmt == "parquet":
+            with open(out, "rb") as fh:
+                assert pq.read_table(fh).num_rows == 5
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_a_failed_sync_keeps_no_file_whose_pages_may_be_lost(foot_params, tmp_path,
+                                                               monkeypatch, fmt):
+    """After a failed fdatasync Linux may drop the written pages and report success on the
+    next fsync: the rows are not kept as a partial that looks whole."""
+    if fmt == "parquet":
+        pytest.importorskip("pyarrow")
+        from footqp.sweep import writers
+
+        monkeypatch.setattr(writers, "ROW_GROUP_ROWS", 128)
+    calls = []
+
+    def once(fd):
+        calls.append(fd)
+        if len(calls) == 2:
+            raise OSError(errno.EIO, "Input/output error")
+
+    monkeypatch.setattr(os, "fdatasync", once, raising=False)
+    monkeypatch.setattr(_atomic, "STREAM_SYNC_BYTES", 4096)
+    out = tmp_path / f"out.{fmt}"
+    with pytest.raises(SweepError, match=r"cannot write .*Input/output error") as info:
+        run_sweep(foot_params, grid_table(beta_deg="-3:3:0.005", alpha_deg=10), out=out,
+                  chunk_size=100)
+    assert str(info.value).endswith("[no output written]")
+    assert list(tmp_path.iterdir()) == []
+
+
+_FULL_DISK_CHILD = r"""
+import resource, sys
+import footqp
+from footqp.sweep import grid_table, run_sweep
+out, chunk = sys.argv[1], int(sys.argv[2])
+p = footqp.load_parameters()
+run_sweep(p, grid_table(beta_deg="0:1:0.5", alpha_deg=10), out=out + ".warm.csv")
+resource.setrlimit(resource.RLIMIT_FSIZE, (60_000, 60_000))  # a file may not grow past it
+try:
+    run_sweep(p, grid_table(beta_deg="-4:4:0.01", alpha_deg=10), out=out, chunk_size=chunk)
+except Exception as exc:
+    print(type(exc).__name__, exc)
+"""
+
+
+@pytest.mark.parametrize("chunk", [1, 16, 64])
+def test_csv_on_a_full_disk_keeps_every_whole_block_written_before(tmp_path, chunk):
+    """A real refusal (RLIMIT_FSIZE: EFBIG), blocks smaller than a write buffer: the
+    partial holds the blocks before the one refused, whole, and the message counts them."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out.csv"
+    got = subprocess.run([sys.executable, "-c", _FULL_DISK_CHILD, str(out), str(chunk)],
+                         capture_output=True, text=True, timeout=300)
+    text = got.stdout.strip().splitlines()[-1]
+    assert text.startswith("SweepError cannot write") and "File too large" in text, text
+    partial = tmp_path / "out.csv.partial"
+    lines = partial.read_bytes().splitlines()
+    rows = len(lines) - 1
+    assert f"[the {rows} rows solved before it are in {partial}]" in text
+    assert rows > 0 and rows % chunk == 0 and partial.stat().st_size <= 60_000
+    assert all(line.count(b",") == lines[0].count(b",") for line in lines)
+    assert not out.exists()
+
+
+def test_an_error_that_is_not_a_write_is_not_called_one(foot_params, tmp_path, monkeypatch):
+    from footqp.sweep import run as run_mod
+
+    real = run_mod.solve_block
+    seen = []
+
+    def lost_worker(*args, **kw):
+        seen.append(1)
+        if len(seen) == 3:
+            raise ConnectionResetError(104, "Connection reset by peer")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(run_mod, "solve_block", lost_worker)
+    out = tmp_path / "out.csv"
+    with pytest.raises(ConnectionResetError):
+        run_sweep(foot_params, grid_table(beta_deg="-1:1:0.01", alpha_deg=10), out=out,
+                  chunk_size=50)
+
+
+def test_a_partial_that_cannot_be_kept_says_why_and_where_the_rows_are(foot_params,
+                                                                       tmp_path):
+    from footqp.errors import LoadCaseError
+
+    (tmp_path / "out.csv.partial").mkdir()  # in the way of the partial file
+    cols = {"beta_deg": np.r_[np.zeros(30), 60.0], "alpha_deg": 10.0}
+    with pytest.raises(LoadCaseError, match=r"data row 31") as info:
+        run_sweep(foot_params, cols, out=tmp_path / "out.csv", chunk_size=10)
+    text = str(info.value)
+    assert "could not be kept" in text and "directory" in text
+    left = text.rsplit("they are in ", 1)[1].rstrip("]")
+    assert os.path.exists(left)
+    with open(left) as fh:
+        assert len(fh.read().splitlines()) == 1 + 30
+
+
+def test_grid_text_axes_keep_their_type_in_every_block():
+    g = grid_table(metatarsals="flexible,rigid", kinematics="exact", beta_deg="-1:1:1")
+    for start, stop in [(0, 2), (2, 4), (0, 6), (3, 6)]:
+        block = g.block(start, stop)
+        for k in ("metatarsals", "kinematics"):
+            assert block[k].dtype == object and all(type(x) is str for x in block[k]), k
+    assert g["kinematics"].dtype == object and type(g["kinematics"][0]) is str

@@ -220,13 +220,19 @@ def test_a_write_failing_half_way_is_cut_back_to_the_block_before(tmp_path):
     w.write(block)
     real = w._fh
 
-    class HalfFull:  # a disk that fills up in the middle of a write
-        def __getattr__(self, name):
-            return getattr(real, name)
+    class HalfFullRaw:  # a disk that fills up in the middle of a write (the raw file:
+        def __getattr__(self, name):  # blocks are written to it unbuffered)
+            return getattr(real.raw, name)
 
         def write(self, data):
-            real.write(bytes(data)[: len(data) // 2])
+            real.raw.write(bytes(data)[: len(data) // 2])
             raise OSError(28, "No space left on device")
+
+    class HalfFull:
+        raw = HalfFullRaw()
+
+        def __getattr__(self, name):
+            return getattr(real, name)
 
     w._fh = w._sink = HalfFull()
     with pytest.raises(OSError):

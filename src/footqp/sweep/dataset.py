@@ -62,7 +62,9 @@ def write_part(folder: str, index: int, names, metadata, columns) -> int:
     # the folder away, the temporary file's directory is gone and nothing is written.
     # No fsync here: the parts are flushed once, before the folder is published
     # (Dataset._sync; an fsync per part right after writing it cost 0.5 s per 10^6 rows)
-    with atomic_output(os.path.join(folder, part_name(index)), fsync=False) as fh:
+    # a failed write is one SweepError naming the part (not a lost worker's OSError)
+    with atomic_output(os.path.join(folder, part_name(index)), fsync=False,
+                       error=SweepError) as fh:
         pq.write_table(table, fh, **parquet_options(names))
     return table.num_rows
 

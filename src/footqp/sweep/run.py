@@ -415,7 +415,14 @@ def run_sweep(
             with sig.held():  # all or nothing: no signal between the rename and the return
                 if pipe is not None:
                     pipe.close()  # every block written, the thread joined
-                written = done["written"] = writer.commit()
+                try:
+                    written = done["written"] = writer.commit()
+                except (OSError, MemoryError) as failed:  # the footer, fsync or rename
+                    raise _write_error(writer, failed) from failed
+                except Exception as failed:
+                    if type(failed).__module__.startswith("pyarrow"):
+                        raise _write_error(writer, failed) from failed
+                    raise
         except BaseException as first:
             sig.quiet()
             bar.close()
@@ -425,8 +432,6 @@ def run_sweep(
                     pipe.close()
                 except BaseException as failed:  # a write failed: that is the error to report
                     exc = failed
-            if writer is not None and not isinstance(exc, KeyboardInterrupt):
-                exc = _write_error(writer, exc)  # e.g. the footer or fsync of commit failed
             if done["written"] is not None and isinstance(exc, KeyboardInterrupt):
                 # the signal came as the finished output was renamed into place: keep it
                 raise SweepInterrupted(getattr(exc, "signum", signal.SIGINT), writer.rows,
@@ -434,17 +439,21 @@ def run_sweep(
             _close(client, cluster)  # no task writes a part after this
             client = cluster = None
             partial = None
-            lost = False
+            unkept = None  # why the rows solved could not be kept as the partial
             if writer is not None:
                 try:
                     partial = (writer.abort(done["keep"] if isinstance(exc, FootqpError)
                                             else done["blocks"]) if dataset else writer.abort())
-                except Exception:
+                except Exception as failed:
                     # the rows could not be finished as a file (the disk that refused a
-                    # block refuses the Parquet footer too): nothing is kept; the error
-                    # to report is the first one
-                    lost = True
-            rows = 0 if lost else (writer.rows if writer is not None else 0)
+                    # block refuses the Parquet footer too, a .partial that is a FIFO or a
+                    # directory): the error to report is the first one; this one is said
+                    # after it, with where the rows are if they are still on disk
+                    left = getattr(writer, "tmp", None)
+                    unkept = str(failed) or type(failed).__name__
+                    if left is not None and os.path.exists(left):
+                        unkept += f"; they are in {os.fspath(left)}"
+            rows = 0 if unkept is not None else (writer.rows if writer is not None else 0)
             if dataset and partial is None:
                 rows = 0
             if isinstance(exc, KeyboardInterrupt):
@@ -452,7 +461,9 @@ def run_sweep(
                 raise SweepInterrupted(signum, rows, partial) from None
             if isinstance(exc, FootqpError) and exc.args:
                 exc.partial = partial  # type: ignore[attr-defined]
-                if partial is not None:
+                if unkept is not None:
+                    note = f" [the rows solved before it could not be kept: {unkept}]"
+                elif partial is not None:
                     note = f" [the {rows} rows solved before it are in {partial}]"
                 elif out is None and rows:
                     note = f" [the {rows} rows before it were written to stdout]"

@@ -169,7 +169,10 @@ class GridTable(Mapping):
         cols = {}
         for (k, v), s in zip(self._axes, self._strides, strict=True):
             if m and (len(v) == 1 or start // s == (stop - 1) // s):
-                cols[k] = np.broadcast_to(v[(start // s) % len(v)], (m,))
+                # the axis's own dtype (an object axis of str stays object, not <U)
+                one = np.empty((), dtype=v.dtype)
+                one[()] = v[(start // s) % len(v)]
+                cols[k] = np.broadcast_to(one, (m,))
                 continue
             if idx is None:
                 idx = np.arange(start, stop, dtype=np.int64)

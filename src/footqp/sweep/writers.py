@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import json
 import math
 import os
@@ -274,7 +275,7 @@ class TableWriter:
                 # it): a Python file object made every page write take the GIL back from
                 # the solving thread (0.2-0.4 s per 10^6 rows here); a device or FIFO
                 # target is written through the file object opened on it
-                self._native = (pa.OSFile(os.fspath(self.tmp), mode="w")
+                self._native = (pa.OSFile(os.fsencode(self.tmp), mode="w")  # any file name
                                 if self.tmp is not None else None)
                 self._w = pq.ParquetWriter(self._native or self._fh, self.schema,
                                            **parquet_options(self.names))
@@ -359,24 +360,33 @@ class TableWriter:
             if m:
                 self._pending.append(record_batch(self.schema, columns))
                 self._pending_rows += m
+                self.rows += m
                 if self._pending_rows >= ROW_GROUP_ROWS:
                     self._flush()
-        elif self._arrow_csv:  # the block's text, then one write
+            return
+        if self._arrow_csv:  # the block's text, then one write
             parts = self._csv_bytes(columns, m)
             if parts is None:  # a text column pyarrow must write (many values, not str...)
                 parts = self._csv_text(record_batch(self.schema, columns))
             self._write_all(parts)
-            self._stream_sync()
         elif m:
-            self._write_stdlib(columns, m)
-        self.rows += m
+            self._write_all([self._stdlib_bytes(columns, m)])
+        self.rows += m  # the block is in the file: counted before it is synced
+        self._stream_sync()
 
     def _stream_sync(self) -> None:
         """Long outputs go to disk as they are written, out of the page cache
         (:meth:`footqp._atomic.AtomicFile.stream_sync`; the writer thread waits, not
-        the solving)."""
-        if self._file is not None:
-            self._file.stream_sync(None if self._native is None else self._native.tell())
+        the solving).  A failed sync may have lost written pages (Linux drops them and
+        a later fsync reports success): the file is then never kept."""
+        if self._file is None or self._file.device:  # a device or FIFO: nothing to sync
+            return
+        try:
+            self._file.stream_sync(self._raw_pos() if self._native is None
+                                   else self._native.tell())
+        except BaseException:
+            self._broken = True
+            raise
 
     def _close_native(self) -> None:
         native, self._native = self._native, None
@@ -446,26 +456,55 @@ class TableWriter:
                 return text.take(_int_array(pa, np.repeat(np.arange(starts.size), lengths)))
         return pc.cast(c, pa.string())
 
+    def _raw_pos(self) -> int:
+        return self._fh.raw.tell() if hasattr(self._fh, "raw") else self._fh.tell()
+
     def _write_all(self, parts) -> None:
         """Write a block's text (its parts in order); on a failure the file is cut back
-        to the block before (never half a block in ``<out>.partial``)."""
+        to the block before (never half a block in ``<out>.partial``).
+
+        A file's blocks go to its raw (unbuffered) file, whole: a buffered writer keeps
+        the bytes a full disk refused and fails again on every flush after, so the cut
+        back (and then keeping the rows before it) would fail too.
+        """
         if self._fh is None:
             for data in parts:
                 self._sink.write(data)
             return
+        raw = getattr(self._fh, "raw", None)
+        if raw is None:  # a file object without a raw layer: written through it
+            for data in parts:
+                self._fh.write(data)
+            return
+        self._fh.flush()  # the header, written through the buffer, goes first
         try:
-            pos = self._fh.tell()
+            pos = raw.tell()
         except OSError:  # a FIFO: nothing to cut back
             pos = None
         try:
             for data in parts:
-                self._fh.write(data)
+                view = memoryview(data).cast("B")
+                while view.nbytes:  # a raw write may take only part of it
+                    n = raw.write(view)
+                    if not n:
+                        raise OSError(errno.EIO, "the file took no bytes")
+                    view = view[n:]
         except BaseException:
             if pos is not None:
                 with contextlib.suppress(OSError, ValueError):
-                    self._fh.truncate(pos)
-                    self._fh.seek(pos)
+                    os.ftruncate(raw.fileno(), pos)
+                    raw.seek(pos)
             raise
+
+    def _stdlib_bytes(self, columns, m: int) -> bytes:
+        """The CSV text of a block by the stdlib engine."""
+        buf = _BytesSink()
+        sink, self._sink = self._sink, buf
+        try:
+            self._write_stdlib(columns, m)
+        finally:
+            self._sink = sink
+        return buf.getvalue()
 
     def _write_stdlib(self, columns, m: int) -> None:
         texts = []
@@ -601,6 +640,19 @@ def _float_text(x: float) -> str:
         return f"{sign}{digits[:point]}.{digits[point:]}"
     rest = f".{digits[1:]}" if len(digits) > 1 else ""
     return f"{sign}{digits[0]}{rest}e{'+' if e10 > 0 else '-'}{abs(e10)}"
+
+
+class _BytesSink:
+    """Collects what :meth:`TableWriter._write_stdlib` writes (one block's bytes)."""
+
+    def __init__(self):
+        self._parts: list[bytes] = []
+
+    def write(self, b: bytes) -> None:
+        self._parts.append(b)
+
+    def getvalue(self) -> bytes:
+        return b"".join(self._parts)
 
 
 class _StrBuffer:
