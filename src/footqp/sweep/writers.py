@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import errno
+import io
 import json
 import math
 import os
@@ -498,7 +499,7 @@ class TableWriter:
 
     def _stdlib_bytes(self, columns, m: int) -> bytes:
         """The CSV text of a block by the stdlib engine."""
-        buf = _BytesSink()
+        buf = io.BytesIO()
         sink, self._sink = self._sink, buf
         try:
             self._write_stdlib(columns, m)
@@ -640,19 +641,6 @@ def _float_text(x: float) -> str:
         return f"{sign}{digits[:point]}.{digits[point:]}"
     rest = f".{digits[1:]}" if len(digits) > 1 else ""
     return f"{sign}{digits[0]}{rest}e{'+' if e10 > 0 else '-'}{abs(e10)}"
-
-
-class _BytesSink:
-    """Collects what :meth:`TableWriter._write_stdlib` writes (one block's bytes)."""
-
-    def __init__(self):
-        self._parts: list[bytes] = []
-
-    def write(self, b: bytes) -> None:
-        self._parts.append(b)
-
-    def getvalue(self) -> bytes:
-        return b"".join(self._parts)
 
 
 class _StrBuffer:
