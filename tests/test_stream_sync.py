@@ -281,3 +281,60 @@ def test_grid_text_axes_keep_their_type_in_every_block():
         for k in ("metatarsals", "kinematics"):
             assert block[k].dtype == object and all(type(x) is str for x in block[k]), k
     assert g["kinematics"].dtype == object and type(g["kinematics"][0]) is str
+
+
+def test_out_of_memory_solving_a_block_is_one_error_and_keeps_the_blocks_before(
+        foot_params, tmp_path, monkeypatch):
+    from footqp.sweep import run as run_mod
+
+    real = run_mod.solve_block
+    seen = []
+
+    def no_memory(*args, **kw):
+        seen.append(1)
+        if len(seen) == 3:
+            raise MemoryError("Unable to allocate 57.2 MiB")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(run_mod, "solve_block", no_memory)
+    out = tmp_path / "out.csv"
+    with pytest.raises(SweepError, match=r"out of memory .*smaller chunk_size") as info:
+        run_sweep(foot_params, grid_table(beta_deg="-1:1:0.01", alpha_deg=10), out=out,
+                  chunk_size=50)
+    assert "[the 100 rows solved before it are in" in str(info.value)
+    assert len((tmp_path / "out.csv.partial").read_bytes().splitlines()) == 1 + 100
+
+
+def test_a_partial_fifo_no_one_reads_does_not_hang(foot_params, tmp_path):
+    """The partial would be written into a FIFO: with no reader the open fails at once
+    (SIGINT and SIGTERM are ignored while the partial is kept: a blocking open would
+    wait for ever), and the message says where the rows are."""
+    from footqp.errors import LoadCaseError
+
+    os.mkfifo(tmp_path / "out.csv.partial")
+    cols = {"beta_deg": np.r_[np.zeros(30), 60.0], "alpha_deg": 10.0}
+    with pytest.raises(LoadCaseError, match=r"data row 31") as info:
+        run_sweep(foot_params, cols, out=tmp_path / "out.csv", chunk_size=10)
+    text = str(info.value)
+    assert "could not be kept" in text
+    left = text.rsplit("they are in ", 1)[1].rstrip("]")
+    with open(left) as fh:
+        assert len(fh.read().splitlines()) == 1 + 30
+
+
+def test_rows_written_into_a_fifo_before_an_error_are_counted(foot_params, tmp_path):
+    import threading
+
+    from footqp.errors import LoadCaseError
+
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(open(fifo, "rb").read()))
+    reader.start()
+    cols = {"beta_deg": np.r_[np.zeros(30), 60.0], "alpha_deg": 10.0}
+    with pytest.raises(LoadCaseError) as info:
+        run_sweep(foot_params, cols, out=fifo, chunk_size=10)
+    reader.join(30)
+    assert f"[the 30 rows before it were written to {fifo}]" in str(info.value)
+    assert len(got[0].splitlines()) == 1 + 30

@@ -252,7 +252,9 @@ class AtomicFile:
 
         ``dest`` follows the same rules (a symlink written through, a device written
         into, a replaced file keeps its mode).  Returns ``dest``, or ``None`` when
-        there is no temporary file (a device target: the data went into it).
+        there is no temporary file (a device target: the data went into it).  When
+        ``dest`` cannot take it (a directory, a FIFO no one reads), the error is raised
+        and the data stays in :attr:`tmp`.
         """
         try:
             self._finish()
@@ -264,14 +266,20 @@ class AtomicFile:
         try:
             where, st = resolve_output(dest, error=self.error)
             if st is not None and not stat.S_ISREG(st.st_mode):
-                with open(self.tmp, "rb") as src, open(where, "wb") as out:
+                fifo = stat.S_ISFIFO(st.st_mode)
+                # a FIFO no one reads: ENXIO at once, not an open that waits for ever
+                # (with SIGINT and SIGTERM ignored while the partial is being kept)
+                fd = os.open(where, os.O_WRONLY | (os.O_NONBLOCK if fifo else 0))
+                if fifo:
+                    os.set_blocking(fd, True)
+                with open(self.tmp, "rb") as src, os.fdopen(fd, "wb") as out:
                     shutil.copyfileobj(src, out, 1 << 20)
                 self.discard()
             else:
                 _move(self.tmp, where)
                 self.tmp = None
         except OSError as exc:
-            self.discard()
+            # the rows stay in the temporary file (:attr:`tmp`), for the caller to name
             raise _fail(self.error, dest, _why(exc), exc) from None
         return Path(os.fspath(dest))
 

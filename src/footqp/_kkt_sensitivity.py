@@ -95,16 +95,20 @@ def _moment_row(x0, xR):
 def real_terms(params: FootParameters) -> dict:
     """``{"values": real numeric fields, "units": unit joint terms}`` of ``params``,
     computed once and kept on the (immutable) parameter object, so repeated Jacobians
-    of one foot (an optimiser's iterations) skip rebuilding them."""
-    memo = params.__dict__.get("_footqp_sensitivity")
+    of one foot (an optimiser's iterations) skip rebuilding them.  Kept in the parameter
+    set's memo (:func:`footqp.assembly._memo`), which pickles as empty: a parameter set
+    sent to a worker does not carry it."""
+    from .assembly import _memo
+
+    store = _memo(params)
+    memo = store.get("sensitivity")
     if memo is None:
         values = {k: v.real.copy() for k, v in cx.numeric_values(params).items()}
         for v in values.values():
             v.setflags(write=False)
         units = cx._joint_units(values, params, params.foot_length_cm)
         units.setflags(write=False)
-        memo = {"values": values, "units": units}
-        object.__setattr__(params, "_footqp_sensitivity", memo)
+        memo = store["sensitivity"] = {"values": values, "units": units}
     return memo
 
 

@@ -55,6 +55,9 @@ from .solvers.batch import BatchKKT, SharedKKT, solve_batch, solve_family
 __all__ = ["BatchSolution", "iter_solve_many", "solve_many"]
 
 DEFAULT_CHUNK = 4096
+#: The two values of :attr:`BatchSolution.status`.
+_STATUS_TEXT = np.array(["solved", "solved-fallback"], dtype=object)
+_STATUS_TEXT.setflags(write=False)
 #: Largest accepted KKT residual per case (relative: :class:`footqp.problem.KKTResiduals`).
 BATCH_TOLERANCE = EXACT_TOLERANCE
 
@@ -103,8 +106,9 @@ class BatchSolution:
 
     @property
     def status(self) -> np.ndarray:
-        """Per case: ``"solved"`` or ``"solved-fallback"``."""
-        return np.where(self.fallback, "solved-fallback", "solved")
+        """Per case: ``"solved"`` or ``"solved-fallback"`` (an object array of the two
+        shared strings: 8 bytes a row, not the 60 of a ``<U15`` array)."""
+        return _STATUS_TEXT[np.asarray(self.fallback, dtype=np.intp)]
 
     def columns(self, scale) -> dict[str, np.ndarray]:
         """Result columns for a table, each in the unit its name says.

@@ -122,6 +122,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # e.g. --plots into a directory that cannot be written
         print(f"footqp: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    except MemoryError as exc:  # a request too large for this machine: one line too
+        print(f"footqp: error: out of memory ({str(exc) or 'MemoryError'})", file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":  # pragma: no cover

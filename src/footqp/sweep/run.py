@@ -306,6 +306,9 @@ def run_sweep(
         for p in [*read, *([out] if out is not None else [])]:
             if _same_file(plot, p):
                 raise SweepError(f"plot {os.fspath(plot)!r} is also the file {p!r}")
+    # a device or FIFO output is written into: the rows sent before an error are there
+    into_device = (out is not None and not dataset and os.path.exists(out)
+                   and not os.path.isfile(out))
     source = Source(params, columns)
     if source.n > max_rows:
         sizes = (" = " + " x ".join(f"{v} {k}" for k, v in source.shape.items())
@@ -432,6 +435,10 @@ def run_sweep(
                     pipe.close()
                 except BaseException as failed:  # a write failed: that is the error to report
                     exc = failed
+            if isinstance(exc, MemoryError):  # a block too large for this machine
+                exc = SweepError(f"out of memory solving a block of {int(chunk_size):,} rows "
+                                 f"({str(exc) or 'MemoryError'}): a smaller chunk_size "
+                                 "(--chunk-size) needs less")
             if done["written"] is not None and isinstance(exc, KeyboardInterrupt):
                 # the signal came as the finished output was renamed into place: keep it
                 raise SweepInterrupted(getattr(exc, "signum", signal.SIGINT), writer.rows,
@@ -467,6 +474,8 @@ def run_sweep(
                     note = f" [the {rows} rows solved before it are in {partial}]"
                 elif out is None and rows:
                     note = f" [the {rows} rows before it were written to stdout]"
+                elif into_device and rows:
+                    note = f" [the {rows} rows before it were written to {os.fspath(out)}]"
                 else:
                     note = " [no output written]" if out is not None else ""
                 exc.args = (str(exc.args[0]) + note, *exc.args[1:])
