@@ -14,7 +14,7 @@ with pyarrow) once per cluster size.
 
 Usage::
 
-    python benchmarks/bench_dask.py [--n 1000000] [--repeats 2] [--chunk-size 65536]
+    python benchmarks/bench_dask.py [--n 1000000] [--repeats 4] [--chunk-size 131072]
 
 Prints the figures and writes its section of ``benchmarks/results/sweep.md``.
 """
@@ -36,15 +36,16 @@ from bench_sweep import RESULTS_FILE, grid, write_section
 
 import footqp
 from footqp.batch import solve_many
-from footqp.sweep import grid_table, run_sweep
+from footqp.sweep import DISTRIBUTED_CHUNK, grid_table, run_sweep
 from footqp.sweep.dask_ import local_cluster
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=1_000_000, help="grid rows (about)")
-    ap.add_argument("--repeats", type=int, default=2, help="timed runs per cluster size")
-    ap.add_argument("--chunk-size", type=int, default=65536,
+    ap.add_argument("--repeats", type=int, default=4,
+                    help="timed rounds per cluster size (the order turns each round)")
+    ap.add_argument("--chunk-size", type=int, default=DISTRIBUTED_CHUNK,
                     help="rows per block (one dataset part each)")
     ap.add_argument("--workers", default="1,2", help="LocalCluster sizes to time")
     ap.add_argument("--tmp", default=None, help="folder for the output files")
@@ -96,20 +97,24 @@ def main(argv=None) -> int:
                 # warm every worker (imports, the numba kernels of heel down and heel up)
                 run_sweep(params, grid(20 * k * 100), out=os.path.join(folder, f"warm{k}/"),
                           scheduler=address, chunk_size=100)
-                for _ in range(args.repeats):
-                    timed("solve_many (whole grid, one call)",
-                          lambda: solve_many(params, **case))
-                    timed("one Parquet file, serial", sweep(serial_file))
-                    timed("dataset out/, serial", sweep(os.path.join(folder, "s/")))
-                    shutil.rmtree(os.path.join(folder, "s"))
-                    timed(f"dataset out/, LocalCluster {k} worker(s)",
-                          sweep(os.path.join(folder, "p/"), scheduler=address))
-                    if k not in same:
-                        a = pq.read_table(serial_file)
-                        b = pq.read_table(os.path.join(folder, "p"))
-                        same[k] = a.num_rows == n and a.select(a.column_names).equals(
-                            b.select(a.column_names))
-                    shutil.rmtree(os.path.join(folder, "p"))
+                label = f"dataset out/, LocalCluster {k} worker(s)"
+                runs = [("solve_many (whole grid, one call)", lambda: solve_many(params, **case)),
+                        ("one Parquet file, serial", sweep(serial_file)),
+                        ("dataset out/, serial", sweep(os.path.join(folder, "s/"))),
+                        (label, sweep(os.path.join(folder, "p/"), scheduler=address))]
+                for r in range(args.repeats):
+                    # the order turns each round: what ran just before (a 210 MB solve_many
+                    # freed, a dataset deleted) changes how fast memory comes (see README)
+                    for name, fn in runs[r % len(runs):] + runs[:r % len(runs)]:
+                        timed(name, fn)
+                        if name == label and k not in same:
+                            a = pq.read_table(serial_file)
+                            b = pq.read_table(os.path.join(folder, "p"))
+                            same[k] = a.num_rows == n and a.select(a.column_names).equals(
+                                b.select(a.column_names))
+                        for sub in ("s", "p"):
+                            if os.path.isdir(os.path.join(folder, sub)):
+                                shutil.rmtree(os.path.join(folder, sub))
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     med = {k: statistics.median(v) for k, v in times.items()}

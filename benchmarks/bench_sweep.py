@@ -213,7 +213,9 @@ def main(argv=None) -> int:
         "",
         "The sweep times include everything `footqp sweep` does besides the command line: "
         "building the input blocks, solving, the output columns, writing to a temporary "
-        "file, fsync and the rename.",
+        "file, fsync and the rename. Each run writes a new file (the last run's output is "
+        "removed before the clock starts; replacing an existing output adds the unlink of "
+        "the old one, 23 ms for 115 MB and 65 ms for 348 MB on this disk).",
         "",
         "CSV text (pyarrow engine): each block's rows are formatted by the compiled "
         "shortest-digits formatter `footqp.sweep._float_text` (byte-identical to pyarrow's "

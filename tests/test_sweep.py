@@ -560,6 +560,15 @@ def test_dask_cluster_gives_the_same_bytes(tmp_path, foot_params):
         parts = sorted(p.name for p in (tmp_path / "parts").iterdir())
         assert parts == [f"part-{i:06d}.parquet" for i in range(8)]  # 2000 / 256 blocks
         assert pq.read_table(tmp_path / "parts").equals(pq.read_table(tmp_path / "serial.parquet"))
+        # no chunk_size: a distributed run's blocks (tasks, parts) are DISTRIBUTED_CHUNK rows
+        from footqp.sweep import DISTRIBUTED_CHUNK
+
+        big = grid_table(beta_deg=f"0:1:{1 / (DISTRIBUTED_CHUNK + 9)!r}", alpha_deg=10)
+        summary = run_sweep(foot_params, big, out=f"{tmp_path}/big/", scheduler=address)
+        assert summary.rows == big.n_rows == DISTRIBUTED_CHUNK + 10
+        assert sorted(p.name for p in (tmp_path / "big").iterdir()) == [
+            "part-000000.parquet", "part-000001.parquet"]
+        assert pq.read_metadata(tmp_path / "big" / "part-000001.parquet").num_rows == 10
     assert not (tmp_path / "bad-dask.csv").exists()
     dask_part = (tmp_path / "bad-dask.csv.partial").read_bytes()
     assert len(dask_part.splitlines()) == 1 + 1234

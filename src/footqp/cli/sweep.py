@@ -93,9 +93,10 @@ def _register_sweep(sub) -> None:
                    "(default: CSV on stdout)")
     p.add_argument("--format", choices=("csv", "parquet"), help="output format (default: "
                    "from the suffix of --out; CSV on stdout)")
-    p.add_argument("--chunk-size", type=int, default=8192, metavar="N",
+    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
                    help="rows per vectorised block, 1..1000000; bounds memory at about 2 kB "
-                   "per row (default %(default)s)")
+                   "per row (default 8192; 131072 with --workers or --scheduler: a Dask "
+                   "task and a dataset part per block)")
     p.add_argument("--max-rows", type=int, default=10**9, metavar="N",
                    help="refuse a sweep of more rows, before anything runs (default 10^9)")
     p.add_argument("--plot", metavar="FILE.png", help="also plot load share against the "

@@ -97,7 +97,7 @@ from .columns import (
     unit_of,
 )
 from .errors import SweepError, SweepInterrupted, TableError
-from .run import DEFAULT_CHUNK, DEFAULT_MAX_ROWS, SweepSummary, run_sweep
+from .run import DEFAULT_CHUNK, DEFAULT_MAX_ROWS, DISTRIBUTED_CHUNK, SweepSummary, run_sweep
 from .specs import MAX_GRID_POINTS, GridTable, grid_table, parse_grid_spec
 from .tables import CasesTable, read_cases_table
 
@@ -106,6 +106,7 @@ __all__ = [
     "DEFAULTS",
     "DEFAULT_CHUNK",
     "DEFAULT_MAX_ROWS",
+    "DISTRIBUTED_CHUNK",
     "FLOOR_OFFSET_COLUMNS",
     "INPUT_COLUMNS",
     "MAX_GRID_POINTS",

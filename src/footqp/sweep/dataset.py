@@ -17,6 +17,7 @@ real cluster, ``out`` must be on a file system every worker sees.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import secrets
@@ -169,6 +170,30 @@ class Dataset:
     @property
     def folder(self) -> str:
         return os.fspath(self.tmp)
+
+    def sync_part(self, index: int) -> None:
+        """Flush a finished part to disk now and drop it from the page cache.
+
+        Called by the client of a distributed run as each part is reported written: it
+        waits for the workers anyway, so the flush costs nothing there, and the flush of
+        every part before the folder is published (:meth:`commit`) has only the last
+        parts left.  Dropping the pages lets the workers' next parts reuse them (see
+        :meth:`footqp._atomic.AtomicFile.stream_sync` for why that matters).  A part that
+        is not there (no rows) is skipped; the publishing flush still checks them all.
+        """
+        path = self.tmp / part_name(index)
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except FileNotFoundError:
+            return
+        try:
+            os.fsync(fd)
+            advise = getattr(os, "posix_fadvise", None)
+            if advise is not None:
+                with contextlib.suppress(OSError):  # advice only
+                    advise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+        finally:
+            os.close(fd)
 
     def _sync(self) -> None:
         """Flush every part and the folder to disk before the folder is renamed."""

@@ -41,11 +41,16 @@ from .pipeline import WriteBehind
 from .tables import PARQUET_HINT, table_format
 from .writers import ROW_GROUP_ROWS, TableWriter, check_target, partial_path
 
-__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_ROWS", "MAX_CHUNK", "PLOT_SUFFIXES", "SweepSummary",
-           "run_sweep"]
+__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_ROWS", "DISTRIBUTED_CHUNK", "MAX_CHUNK",
+           "PLOT_SUFFIXES", "SweepSummary", "run_sweep"]
 
 #: Load cases per solved (and written) block.
 DEFAULT_CHUNK = 8192
+#: Load cases per block (one task, one dataset part) of a distributed sweep: each task
+#: has a fixed cost (scheduling, a part's file and footer); with 2 workers on 2 cores a
+#: 10^6-row sweep took 0.93x the serial file's time in parts of 131,072 rows and 1.05x
+#: in parts of 65,536 (``benchmarks/bench_dask.py``).
+DISTRIBUTED_CHUNK = 131072
 #: Largest block (memory ~ 2 kB per row in flight).
 MAX_CHUNK = 1_000_000
 #: Most rows a sweep may have unless ``max_rows`` says otherwise.
@@ -189,7 +194,7 @@ def run_sweep(
     *,
     out: str | os.PathLike | None = None,
     fmt: str | None = None,
-    chunk_size: int = DEFAULT_CHUNK,
+    chunk_size: int | None = None,
     progress: bool | None = None,
     plot: str | os.PathLike | None = None,
     plot_x: str | None = None,
@@ -219,7 +224,9 @@ def run_sweep(
         ``"csv"`` or ``"parquet"``; ``None`` from the suffix of ``out``.
     chunk_size
         Rows per block: solved, then written, together (memory ~ 2 kB per row;
-        at most :data:`MAX_CHUNK`).
+        at most :data:`MAX_CHUNK`).  Default :data:`DEFAULT_CHUNK`, and
+        :data:`DISTRIBUTED_CHUNK` with ``workers`` or ``scheduler`` (a task and a
+        dataset part per block).
     progress
         tqdm progress bar on stderr: ``None`` = when stderr is a terminal.
     plot, plot_x
@@ -261,6 +268,9 @@ def run_sweep(
     t0 = time.perf_counter()
     if not isinstance(params, FootParameters):
         raise TypeError(f"params must be FootParameters, got {type(params).__name__}")
+    if chunk_size is None:
+        chunk_size = (DISTRIBUTED_CHUNK if scheduler is not None or workers is not None
+                      else DEFAULT_CHUNK)
     if (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
             or not 1 <= chunk_size <= MAX_CHUNK):
         raise SweepError(f"chunk_size must be an integer in 1..{MAX_CHUNK}, got {chunk_size!r}")
@@ -379,6 +389,8 @@ def run_sweep(
                 n_ok, err, counts, fallback, residual, kept = result
                 writer.rows += n_ok
                 done["keep"] = index + 1
+                if distributed and n_ok:  # this thread waits for the workers: flush now
+                    writer.sync_part(index)
                 account(n_ok, counts, fallback, residual, kept)
                 if err is not None:
                     raise row_exception(err, source.where(err["index"]))
