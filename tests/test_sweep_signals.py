@@ -72,7 +72,13 @@ def test_signal_leaves_a_valid_partial(tmp_path, signum, code, suffix):
         with open(partial, newline="") as fh:
             rows = list(csv.reader(fh))
         assert len(rows) == 1 + n and all(len(r) == len(rows[0]) for r in rows)
-        assert float(rows[-1][rows[0].index("R1")]) > 0
+        head, last = rows[0], rows[-1]
+        # the last row is whole: a status and numbers (R1 may be 0: head 1 lifted off)
+        assert last[head.index("status")] in ("solved", "solved-fallback")
+        assert float(last[head.index("R1")]) >= 0
+        assert 0 <= float(last[head.index("kkt_residual")]) <= 1e-10
+        assert [float(r[head.index("beta_deg")]) for r in rows[1:4]] == [-40.0, -39.999,
+                                                                          -39.998]
 
 
 def test_sigterm_exit_code_is_not_a_traceback_outside_the_solve(tmp_path):
