@@ -19,6 +19,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..batch import _STATUS_TEXT
 from ..errors import (
     FootqpError,
     IndeterminateError,
@@ -44,8 +45,6 @@ _MODES = ("neither", "heel_load", "moment")
 #: Rows per chunk of the solver inside a block: a Dask part of 65,536 rows solved in one
 #: chunk ran 25 % slower than in chunks of 8,192 (its arrays outgrow the 4 MB cache).
 SOLVE_CHUNK = 8192
-#: The values of the ``status`` column (BatchSolution.status).
-_STATUS = np.array(["solved", "solved-fallback"], dtype=object)
 _ROW = re.compile(r"^row (\d+): ?")
 
 
@@ -126,7 +125,7 @@ class Source:
     def block(self, start: int, stop: int) -> dict[str, np.ndarray]:
         """Rows ``start..stop-1``: every input column, read-only; a column known to hold
         one value over them (a default, a grid axis slower than the block, a scalar) is
-        that value broadcast (stride 0, :func:`constant`)."""
+        that value broadcast (stride 0, :func:`~footqp.sweep.columns.one_value`)."""
         m = stop - start
         got = self._grid.block(start, stop) if self._grid is not None else {
             k: v[start:stop] for k, v in self._cols.items()
@@ -303,11 +302,9 @@ def _attempt(params, block, limit: int, joint_columns, scale) -> tuple[dict, dic
         whole = idx.size == limit  # then idx is 0..limit-1: no scatter
         for k, v in sol.columns(scale).items():
             dtype = object if k == "status" else float
-            if k == "status":  # two shared str objects, not one new str per row
-                fb = np.asarray(sol.fallback)
+            if k == "status" and not np.any(sol.fallback):
                 # no row needed the fallback (the usual block): "solved" broadcast
-                v = (_STATUS[fb.astype(np.intp)] if fb.any()
-                     else np.broadcast_to(_STATUS[:1], fb.shape))
+                v = np.broadcast_to(_STATUS_TEXT[:1], np.shape(v))
             if whole:  # the solution's own arrays (this call's, never reused): no copy
                 out[k] = np.asarray(v, dtype=dtype)
                 continue
