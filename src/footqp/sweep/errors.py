@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..errors import FootqpError
 
-__all__ = ["SweepError", "SweepInterrupted", "TableError"]
+__all__ = ["SweepError", "SweepInterrupted", "TableError", "write_error"]
 
 
 class SweepError(FootqpError, ValueError):
@@ -67,3 +67,14 @@ class SweepInterrupted(KeyboardInterrupt):
         else:
             kept = "no block was finished; no output written"
         return f"interrupted by {name}: {kept}"
+
+
+def write_error(where: str, exc: BaseException) -> BaseException:
+    """``exc`` from writing an output, as the error to raise: an OS, memory or Arrow error
+    becomes one :class:`SweepError` ``cannot write <where>: <why>`` (``where`` already
+    quoted, or ``stdout``); a footqp error or anything else is returned as it is."""
+    if isinstance(exc, FootqpError):
+        return exc
+    if isinstance(exc, (OSError, MemoryError)) or type(exc).__module__.startswith("pyarrow"):
+        return SweepError(f"cannot write {where}: {str(exc) or type(exc).__name__}")
+    return exc

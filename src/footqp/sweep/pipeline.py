@@ -24,8 +24,7 @@ import queue
 import threading
 from collections.abc import Callable
 
-from ..errors import FootqpError
-from .errors import SweepError
+from .errors import SweepError, write_error
 
 __all__ = ["WriteBehind"]
 
@@ -71,13 +70,10 @@ class WriteBehind:
         exc = self._error
         if exc is None:
             return
-        if isinstance(exc, FootqpError):
+        err = write_error(self._what, exc)
+        if err is exc:
             raise exc
-        if isinstance(exc, (OSError, MemoryError)) or type(exc).__module__.startswith(
-                "pyarrow"):
-            why = str(exc) or type(exc).__name__
-            raise SweepError(f"cannot write {self._what}: {why}") from exc
-        raise exc
+        raise err from exc
 
     def submit(self, block) -> None:
         """Queue a block (waits while ``depth`` blocks are waiting); raises a write error."""

@@ -36,7 +36,7 @@ from .dataset import (
     solve_and_write,
     solve_and_write_rows,
 )
-from .errors import SweepError, SweepInterrupted
+from .errors import SweepError, SweepInterrupted, write_error
 from .pipeline import WriteBehind
 from .tables import PARQUET_HINT, table_format
 from .writers import ROW_GROUP_ROWS, TableWriter, check_target, partial_path
@@ -511,14 +511,10 @@ def run_sweep(
 
 
 def _write_error(writer, exc: BaseException) -> BaseException:
-    """A failed write or close of the output as a :class:`SweepError` naming it."""
-    if isinstance(exc, FootqpError):
-        return exc
-    if isinstance(exc, (OSError, MemoryError)) or type(exc).__module__.startswith("pyarrow"):
-        what = getattr(writer, "target", None) or getattr(writer, "folder", None)
-        where = "stdout" if what is None else repr(os.fspath(what))
-        return SweepError(f"cannot write {where}: {str(exc) or type(exc).__name__}")
-    return exc
+    """A failed write or close of the output as a :class:`SweepError` naming it
+    (:func:`~footqp.sweep.errors.write_error`)."""
+    what = getattr(writer, "target", None) or getattr(writer, "folder", None)
+    return write_error("stdout" if what is None else repr(os.fspath(what)), exc)
 
 
 def _close(client, cluster) -> None:

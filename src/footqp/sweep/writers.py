@@ -35,7 +35,7 @@ import numpy as np
 
 from .._atomic import AtomicFile, resolve_output
 from .columns import CATEGORICAL_COLUMNS, one_value, unit_of
-from .errors import SweepError
+from .errors import SweepError, write_error
 from .tables import PARQUET_HINT
 
 __all__ = ["TableWriter", "partial_path"]
@@ -314,12 +314,9 @@ class TableWriter:
 
     def _io_error(self, exc: BaseException) -> BaseException:
         """An OS or Arrow error writing the output as a :class:`SweepError` naming it
-        (anything else as it is)."""
-        if isinstance(exc, (OSError, MemoryError)) or type(exc).__module__.startswith(
-                "pyarrow"):
-            where = "stdout" if self.target is None else repr(os.fspath(self.target))
-            return SweepError(f"cannot write {where}: {str(exc) or type(exc).__name__}")
-        return exc
+        (:func:`~footqp.sweep.errors.write_error`)."""
+        return write_error("stdout" if self.target is None else repr(os.fspath(self.target)),
+                           exc)
 
     def _format_pool(self):
         """Two threads that format CSV rows (``pyarrow.compute.cast`` frees the GIL)."""
