@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import errno
-import io
 import json
 import math
 import os
@@ -496,15 +495,6 @@ class TableWriter:
 
     def _stdlib_bytes(self, columns, m: int) -> bytes:
         """The CSV text of a block by the stdlib engine."""
-        buf = io.BytesIO()
-        sink, self._sink = self._sink, buf
-        try:
-            self._write_stdlib(columns, m)
-        finally:
-            self._sink = sink
-        return buf.getvalue()
-
-    def _write_stdlib(self, columns, m: int) -> None:
         texts = []
         plain = True
         for k, is_text in zip(self.names, self._strings, strict=True):
@@ -516,11 +506,10 @@ class TableWriter:
                 texts.append(_format_floats(np.asarray(columns[k], dtype=float)))
         rows = zip(*texts, strict=True)
         if plain:  # the usual case: no cell needs quoting, join directly (4x csv.writer)
-            self._sink.write(("\n".join(map(",".join, rows)) + "\n").encode())
-            return
+            return ("\n".join(map(",".join, rows)) + "\n").encode()
         buf = _StrBuffer()  # pragma: no cover - categoricals and status are plain words
         csv.writer(buf, lineterminator="\n", quoting=csv.QUOTE_MINIMAL).writerows(rows)
-        self._sink.write(buf.getvalue().encode())
+        return buf.getvalue().encode()
 
     # ------------------------------------------------------------------ finish
     def _close(self) -> None:
